@@ -1,0 +1,11 @@
+"""DELPHIS: a distributed mission executive for fleets of AUVs on lossy acoustic links.
+
+The mission plan (BIIMAPS) lives in :mod:`delphis.plan`, its replicated runtime
+state in :mod:`delphis.board`, the executive in :mod:`delphis.agent`, status
+messages and channel models in :mod:`delphis.comms`, the discrete-event
+simulator in :mod:`delphis.sim`, experiments in :mod:`delphis.experiments`,
+real-time processes over LCM in :mod:`delphis.deploy` and the web viewer in
+:mod:`delphis.viewer`.
+"""
+
+__version__ = "0.1.0"

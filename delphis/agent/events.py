@@ -1,0 +1,123 @@
+"""The mission event log: structured JSON Lines and the thesis-style human log.
+
+Every event is one JSON object with at least ``t`` (mission seconds),
+``auv`` (vehicle id, or null for run-level events) and ``event``; ``goal`` is
+present where one applies. Objects are written with a fixed key order and
+floats rounded to millimetres/milliseconds, so the same seed gives a
+byte-identical file. The event vocabulary is documented in docs/events.md.
+
+The human log renders the same events the way the thesis's logs read
+(``executing Waypoint 3``, ``Predicting that AUV 2 will next do goal ...``).
+"""
+
+from __future__ import annotations
+
+import json
+from typing import IO, Any
+
+FIRST_KEYS = ("t", "auv", "event", "goal")
+
+
+def _clean(value: Any) -> Any:
+    if isinstance(value, float):
+        r = round(value, 3)
+        return 0.0 if r == 0 else r
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    return value
+
+
+def encode_event(event: dict) -> str:
+    ordered = {k: _clean(event[k]) for k in FIRST_KEYS if k in event}
+    for k in sorted(event):
+        if k not in ordered:
+            ordered[k] = _clean(event[k])
+    return json.dumps(ordered, separators=(",", ":"), ensure_ascii=False)
+
+
+def clock_text(t: float) -> str:
+    t = max(0.0, t)
+    h, rem = divmod(int(t), 3600)
+    m, s = divmod(rem, 60)
+    return f"{h:02d}:{m:02d}:{s:02d}.{int(round((t - int(t)) * 10)) % 10}"
+
+
+def human_line(event: dict) -> str | None:
+    """The thesis-style log line for an event, or None for events the human log leaves out."""
+    kind = event["event"]
+    goal = event.get("goal")
+    who = f"AUV {event['auv']}" if event.get("auv") is not None else "sim"
+    text: str | None
+    if kind == "execute":
+        text = f"executing {goal}"
+    elif kind == "finish":
+        text = f"finished {goal}"
+    elif kind == "abort":
+        text = f"stopped {goal} ({event.get('reason', 'aborted')})"
+    elif kind == "predict":
+        if event.get("next") is not None:
+            text = f"Predicting that AUV {event['peer']} will next do goal {event['next']}"
+        else:
+            text = f"Predicting that AUV {event['peer']} has finished goal {goal}"
+    elif kind == "register":
+        text = f"Registered new AUV with id {event['peer']}"
+    elif kind == "detect":
+        text = f"Target discovered at x:{event['x']:.1f} y:{event['y']:.1f} ({goal})"
+    elif kind == "target":
+        text = f"Learned of target {goal} at x:{event['x']:.1f} y:{event['y']:.1f} from AUV {event.get('peer')}"
+    elif kind == "rollback":
+        text = f"Rolled back {goal} ({event.get('reason', 'found incomplete')})"
+    elif kind == "hold":
+        text = "no goal available: holding"
+    elif kind == "accomplished":
+        text = "Mission Accomplished"
+    elif kind == "battery_exhausted":
+        text = "battery exhausted: stopped"
+    elif kind == "time_limit":
+        text = "time limit reached: stopped"
+    elif kind == "conflict":
+        text = f"conflict with AUV {event['peer']} over {goal}: {event.get('decision')}"
+    else:
+        return None
+    return f"[{clock_text(event['t'])}] {who}: {text}"
+
+
+class EventLog:
+    """Collects events; writes JSON Lines and/or the human log as they happen.
+
+    ``enabled`` is False for a log with nowhere to write and no memory, so hot
+    paths can skip building events entirely (campaigns run that way).
+    """
+
+    def __init__(self, jsonl: IO[str] | None = None, human: IO[str] | None = None,
+                 keep: bool = False, echo: IO[str] | None = None):
+        self.jsonl = jsonl
+        self.human = human
+        self.echo = echo
+        self.keep = keep
+        self.events: list[dict] = []
+        self.enabled = bool(jsonl or human or keep or echo)
+
+    def emit(self, t: float, auv: int | None, event: str, **fields: Any) -> None:
+        if not self.enabled:
+            return
+        record = {"t": t, "auv": auv, "event": event, **fields}
+        if self.keep:
+            self.events.append(record)
+        if self.jsonl is not None:
+            self.jsonl.write(encode_event(record) + "\n")
+        if self.human is not None or self.echo is not None:
+            line = human_line(record)
+            if line is not None:
+                if self.human is not None:
+                    self.human.write(line + "\n")
+                if self.echo is not None:
+                    self.echo.write(line + "\n")
+
+    def of(self, kind: str) -> list[dict]:
+        return [e for e in self.events if e["event"] == kind]
+
+
+NULL_LOG = EventLog()

@@ -1,0 +1,68 @@
+"""The four ports through which an agent sees the world (DESIGN.md).
+
+The agent never imports the simulator or the bus: the simulator, the LCM
+nodes and a real vehicle adapter each implement these small interfaces, and
+the agent is driven by calls to its ``on_*`` handlers. The clock is the only
+thing that differs between a simulated and a real-time run.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Protocol
+
+from delphis.comms.report import StatusReport
+
+
+class Timer(Protocol):
+    def cancel(self) -> None: ...
+
+
+class Clock(Protocol):
+    """Time in seconds since the mission epoch, and one-shot timers."""
+
+    def now(self) -> float: ...
+
+    def call_later(self, delay_s: float, callback: Callable[[], None]) -> Timer: ...
+
+
+class VehiclePort(Protocol):
+    """Commands to the autopilot. Navigation fixes come back through ``Agent.on_nav``."""
+
+    def goto(self, x: float, y: float, z: float, speed_mps: float, tolerance_m: float) -> None: ...
+
+    def hold(self) -> None: ...
+
+    def payload(self, name: str, on: bool) -> None: ...
+
+    def stop(self) -> None: ...
+
+
+class AcousticPort(Protocol):
+    """A broadcast with no delivery promise. Received reports come back through ``Agent.on_report``."""
+
+    def broadcast(self, report: StatusReport) -> None: ...
+
+
+@dataclass(frozen=True)
+class NavFix:
+    """A navigation solution in the local frame (metres: x east, y north, z depth)."""
+
+    t: float
+    x: float
+    y: float
+    z: float = 0.0
+    heading_deg: float = 0.0
+    speed_mps: float = 0.0
+    battery_fraction: float = 1.0
+
+
+@dataclass(frozen=True)
+class Detection:
+    """The sensor (the CADCAC stand-in) reports an object at an estimated position."""
+
+    t: float
+    x: float
+    y: float
+    z: float = 0.0
+    label: str = "target"

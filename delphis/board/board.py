@@ -1,0 +1,340 @@
+"""The replicated blackboard (thesis 5.3.7): the runtime state of one vehicle's plan.
+
+Facts are posted to the board from three places: this vehicle's own execution
+(``OBSERVED``), status reports from peers (``REPORTED``) and the AUV monitor's
+dead reckoning of silent peers (``PREDICTED``). Goal states are derived from
+those facts: a goal is *complete* when its condition holds, *ready* when it is
+not complete, its dependency is met, it is not invalidated and its parent is
+ready, and *locked* otherwise.
+
+Merging is idempotent and order-independent: the set of completed goals is the
+union of the facts, and each goal keeps its best fact under a total order
+(observed before reported before predicted, then earliest, then lowest vehicle
+id). Predictions never overwrite a real fact and are replaced by one.
+
+Everything derived is kept up to date incrementally: one status change visits
+only the goals whose conditions, dependencies or ancestry it touches, never the
+whole tree, so the ready set of a 10,000-goal plan updates in microseconds.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+from delphis.errors import DelphisError
+from delphis.plan.model import (
+    Goal, Plan, Target, WorldFacts, distance_xy, evaluate, expr_messages, expr_refs, THIS,
+)
+
+
+class BoardError(DelphisError):
+    """An impossible operation on the board (for example posting an unknown goal)."""
+
+
+class Provenance(enum.IntEnum):
+    """Where a fact came from; lower values are more trustworthy."""
+
+    OBSERVED = 0  # this vehicle did it
+    REPORTED = 1  # a peer's status report said so
+    PREDICTED = 2  # the AUV monitor inferred it
+
+    @property
+    def label(self) -> str:
+        return self.name.lower()
+
+
+@dataclass(frozen=True, order=True)
+class Status:
+    """A completion fact: how it is known, about/from which vehicle, and when."""
+
+    provenance: Provenance
+    t: float
+    auv: int | None = None
+
+    def describe(self) -> str:
+        if self.provenance is Provenance.OBSERVED:
+            return "observed here"
+        if self.provenance is Provenance.REPORTED:
+            return f"reported by vehicle {self.auv}"
+        return f"predicted for vehicle {self.auv}"
+
+
+COMPLETE, READY, LOCKED = "complete", "ready", "locked"
+
+
+class Board:
+    """One vehicle's view of the plan's state.
+
+    The board takes its own copy of nothing: it mutates ``plan`` when targets
+    are inserted, so each agent needs a plan of its own (``copy.deepcopy``).
+    """
+
+    def __init__(self, plan: Plan):
+        self.plan = plan
+        self.done: dict[str, Status] = {}
+        self.messages: set[str] = set()
+        self.current: dict[int, str] = {}
+        self.targets: dict[str, Target] = {}  # canonical goal name -> target
+        self.target_alias: dict[tuple[int, int], str] = {}  # (auv, seq) -> canonical goal name
+        self._complete: dict[str, bool] = {}
+        self._depmet: dict[str, bool] = {}
+        self._open: dict[str, bool] = {}
+        self._cond_rev: dict[str, set[str]] = {}
+        self._dep_rev: dict[str, set[str]] = {}
+        self._msg_rev: dict[str, set[str]] = {}
+        self.ready_leaves: set[str] = set()
+        self._build()
+
+    # -- construction --------------------------------------------------------
+
+    def _index_goal(self, goal: Goal) -> None:
+        for ref in expr_refs(goal.effective_condition()):
+            if ref != THIS:
+                self._cond_rev.setdefault(ref, set()).add(goal.name)
+        for ref in expr_refs(goal.dependency):
+            self._dep_rev.setdefault(ref, set()).add(goal.name)
+        for m in expr_messages(goal.effective_condition()):
+            self._msg_rev.setdefault(m, set()).add(goal.name)
+
+    def _build(self) -> None:
+        goals = list(self.plan.goals())
+        for goal in goals:
+            self._index_goal(goal)
+        # Completion bottom-up (reverse document order visits children first);
+        # conditions that refer across the tree are settled by the worklist.
+        for goal in reversed(goals):
+            self._complete[goal.name] = self._eval_complete(goal)
+        self._settle_complete([g.name for g in goals])
+        for goal in goals:
+            self._depmet[goal.name] = self._eval_dep(goal)
+        for goal in goals:  # document order: parents before children
+            self._set_open(goal.name, self._eval_open(goal))
+
+    # -- evaluation of one goal ----------------------------------------------
+
+    def _eval_complete(self, goal: Goal) -> bool:
+        return evaluate(goal.effective_condition(), self._complete_of, self.messages,
+                        goal.name in self.done)
+
+    def _complete_of(self, name: str) -> bool:
+        return self._complete.get(name, False)
+
+    def _eval_dep(self, goal: Goal) -> bool:
+        if goal.dependency is None:
+            return True
+        return evaluate(goal.dependency, self._complete_of, self.messages, goal.name in self.done)
+
+    def _eval_open(self, goal: Goal) -> bool:
+        if goal.invalidated or self._complete[goal.name] or not self._depmet[goal.name]:
+            return False
+        parent = self.plan.parent(goal.name)
+        return parent is None or self._open[parent.name]
+
+    def _set_open(self, name: str, value: bool) -> None:
+        self._open[name] = value
+        if self.plan[name].is_leaf:
+            if value:
+                self.ready_leaves.add(name)
+            else:
+                self.ready_leaves.discard(name)
+
+    # -- incremental propagation ---------------------------------------------
+
+    def _settle_complete(self, seeds) -> set[str]:
+        """Re-evaluate completion from ``seeds`` outwards; return the goals whose completion changed."""
+        changed: set[str] = set()
+        work = list(seeds)
+        while work:
+            name = work.pop()
+            new = self._eval_complete(self.plan[name])
+            if new != self._complete[name]:
+                self._complete[name] = new
+                changed.add(name)
+                work.extend(self._cond_rev.get(name, ()))
+        return changed
+
+    def _refresh(self, seeds) -> tuple[set[str], set[str]]:
+        """Propagate a change at ``seeds``; return (completion changed, dependency changed)."""
+        changed_c = self._settle_complete(seeds)
+        changed_d: set[str] = set()
+        dep_seeds = set()
+        for name in changed_c:
+            dep_seeds.update(self._dep_rev.get(name, ()))
+        for name in dep_seeds:
+            new = self._eval_dep(self.plan[name])
+            if new != self._depmet[name]:
+                self._depmet[name] = new
+                changed_d.add(name)
+        roots = set(seeds) | changed_c | changed_d
+        for name in sorted(roots, key=self.plan.depth):
+            self._reopen_subtree(name)
+        return changed_c, changed_d
+
+    def _reopen_subtree(self, name: str) -> None:
+        stack = [name]
+        while stack:
+            n = stack.pop()
+            goal = self.plan[n]
+            new = self._eval_open(goal)
+            if new != self._open.get(n):
+                self._set_open(n, new)
+                stack.extend(c.name for c in goal.children)
+
+    # -- posting facts ---------------------------------------------------------
+
+    def post_done(self, name: str, status: Status) -> bool:
+        """Record that the operation of goal ``name`` is done. Returns True if any goal state changed."""
+        if name not in self.plan:
+            raise BoardError(f"cannot post completion of unknown goal '{name}'")
+        old = self.done.get(name)
+        if old is not None:
+            if status < old:
+                self.done[name] = status  # better provenance, same state
+            return False
+        self.done[name] = status
+        changed_c, changed_d = self._refresh([name])
+        return bool(changed_c or changed_d)
+
+    def post_message(self, message: str) -> bool:
+        """Record receipt of a named message (conditions may wait for one)."""
+        if message in self.messages:
+            return False
+        self.messages.add(message)
+        seeds = self._msg_rev.get(message, ())
+        changed_c, changed_d = self._refresh(seeds)
+        return bool(changed_c or changed_d)
+
+    def retract(self, name: str) -> list[str]:
+        """Goal ``name`` was believed done but is not: roll it back and everything that depended on it.
+
+        Every goal whose dependency stops holding as a result, and that had
+        been done (itself or any goal beneath it), is rolled back in turn.
+        Returns the names whose done facts were removed, in order.
+        """
+        removed: list[str] = []
+        pending = [name]
+        while pending:
+            n = pending.pop(0)
+            if n not in self.done:
+                continue
+            del self.done[n]
+            removed.append(n)
+            _, changed_d = self._refresh([n])
+            for d in sorted(changed_d, key=self.plan.goal_id):
+                if self._depmet[d]:
+                    continue
+                for g in self.plan[d].walk():
+                    if g.name in self.done and g.name not in pending:
+                        pending.append(g.name)
+        return removed
+
+    def refute_prediction(self, name: str) -> list[str]:
+        """Remove a predicted completion shown to be false; real facts are left alone."""
+        status = self.done.get(name)
+        if status is None or status.provenance is not Provenance.PREDICTED:
+            return []
+        return self.retract(name)
+
+    def predictions_about(self, auv: int) -> list[str]:
+        return sorted((n for n, s in self.done.items()
+                       if s.provenance is Provenance.PREDICTED and s.auv == auv),
+                      key=self.plan.goal_id)
+
+    # -- targets -------------------------------------------------------------
+
+    def learn_target(self, target: Target, merge_radius_m: float) -> tuple[str, bool]:
+        """Add a discovered target, merging it with a known one within ``merge_radius_m``.
+
+        Returns (goal name, is_new). Positions of one physical target reported
+        by different vehicles differ by navigation error, so coordinates are
+        compared with a tolerance, never for equality.
+        """
+        key = (target.auv, target.seq)
+        if key in self.target_alias:
+            return self.target_alias[key], False
+        for name in sorted(self.targets, key=self.plan.goal_id):
+            known = self.targets[name]
+            if distance_xy((known.x, known.y), (target.x, target.y)) <= merge_radius_m:
+                self.target_alias[key] = name
+                return name, False
+        goal = self.plan.insert_target(target)
+        self.target_alias[key] = goal.name
+        self.targets[goal.name] = target
+        self._index_goal(goal)
+        parent = self.plan.parent(goal.name)
+        # The parent's default condition now includes the new goal.
+        self._cond_rev.setdefault(goal.name, set()).add(parent.name)
+        self._complete[goal.name] = self._eval_complete(goal)
+        self._depmet[goal.name] = self._eval_dep(goal)
+        self._open[goal.name] = False
+        self._refresh([goal.name, parent.name])
+        return goal.name, True
+
+    def resolve(self, name: str) -> str:
+        """Map a goal name that may be another vehicle's alias of a target to this board's name."""
+        if name in self.plan:
+            return name
+        if name.startswith("Target "):
+            try:
+                auv, seq = name[len("Target "):].split(".")
+                return self.target_alias[(int(auv), int(seq))]
+            except (ValueError, KeyError):
+                pass
+        raise BoardError(f"unknown goal '{name}'")
+
+    # -- current execution ---------------------------------------------------
+
+    def set_current(self, auv: int, name: str | None) -> None:
+        if name is None:
+            self.current.pop(auv, None)
+        else:
+            self.current[auv] = name
+
+    def is_current(self, name: str) -> bool:
+        return any(self.plan.is_within(g, name) for g in self.current.values())
+
+    # -- queries ---------------------------------------------------------------
+
+    def is_complete(self, name: str) -> bool:
+        return self._complete[name]
+
+    def is_ready(self, name: str) -> bool:
+        return self._open[name]
+
+    def state(self, name: str) -> str:
+        if self._complete[name]:
+            return COMPLETE
+        return READY if self._open[name] else LOCKED
+
+    def mission_complete(self) -> bool:
+        return self._complete[self.plan.root.name]
+
+    def available(self, facts: WorldFacts | None = None) -> list[str]:
+        """Ready leaf goals whose constraints (and their ancestors') hold, in plan order."""
+        names = sorted(self.ready_leaves, key=self.plan.goal_id)
+        if facts is None:
+            return names
+        return [n for n in names if self.constraints_hold(n, facts)]
+
+    def constraints_hold(self, name: str, facts: WorldFacts) -> bool:
+        goal = self.plan[name]
+        if any(not c.holds(facts) for c in goal.constraints):
+            return False
+        return all(c.holds(facts) for a in self.plan.ancestors(name) for c in a.constraints)
+
+    def completed(self, *, include_predicted: bool = False) -> list[str]:
+        """Names with a done fact, in plan order (what a status report carries)."""
+        return sorted((n for n, s in self.done.items()
+                       if include_predicted or s.provenance is not Provenance.PREDICTED),
+                      key=self.plan.goal_id)
+
+    def lock_progress(self, lock: str, auv: int) -> int:
+        """How many leaves under ``lock`` this board believes ``auv`` itself completed."""
+        return sum(1 for g in self.plan[lock].walk()
+                   if g.is_leaf and (s := self.done.get(g.name)) is not None and s.auv == auv
+                   and s.provenance is not Provenance.PREDICTED)
+
+    def snapshot(self) -> dict[str, str]:
+        """Every goal's state, for tests and the viewer."""
+        return {n: self.state(n) for n in self.plan.names()}

@@ -1,0 +1,47 @@
+"""The ``delphis`` command line.
+
+Each package contributes its sub-commands through a module with a
+``register(subparsers)`` function listed in ``COMMAND_MODULES``; every command
+returns an exit code. Deliberate errors (:class:`delphis.errors.DelphisError`)
+print one line on stderr and exit 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from delphis import __version__
+from delphis.errors import DelphisError
+
+COMMAND_MODULES = [
+    "delphis.plan.commands",
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="delphis", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"delphis {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for module in COMMAND_MODULES:
+        importlib.import_module(module).register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except DelphisError as exc:
+        print(f"delphis: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("delphis: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

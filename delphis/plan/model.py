@@ -1,0 +1,567 @@
+"""The BIIMAPS mission model (thesis section 5.3).
+
+A plan is a tree of :class:`Goal`. Leaf goals carry an :class:`Operation`; a
+non-leaf goal may carry one too, which is combined with the operation of its
+current sub-goal (for example a camera kept recording over a run of waypoints).
+
+Whether a goal is finished is decided by its *condition*; whether it may be
+attempted by its *dependency* (on other goals' states) and its *constraints*
+(on world facts supplied by the caller). Super-goals may carry execution and
+completion locks (5.3.5) and every goal may carry a priority (5.3.6) and the
+payloads it needs.
+
+The model is plain data: runtime state (what is complete, who is executing
+what, provenance) lives in :class:`delphis.board.Board`, so one plan object can
+be shared by every simulated vehicle in a run.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Iterator, Mapping, Union
+
+from delphis.errors import DelphisError
+
+THIS = "this"
+DEFAULT_PRIORITY = 0
+
+# Values the thesis's own plan excerpt (Figure 5.4) refers to by name. A plan may
+# redefine them in its <constants>; they exist so that the excerpt loads as written.
+THESIS_CONSTANTS: Mapping[str, float] = {
+    "stdSpeed": 1.5,  # m/s
+    "stdPTol": 2.0,  # m, position tolerance
+    "stdHTol": 10.0,  # degrees, heading tolerance
+}
+
+
+class PlanError(DelphisError):
+    """A plan is malformed or an operation on it is impossible.
+
+    ``goal`` names the goal concerned when there is one; ``file``, ``line`` and
+    ``col`` locate the problem in the source XML when the plan came from a file.
+    """
+
+    def __init__(self, message: str, *, goal: str | None = None, file: str | None = None,
+                 line: int | None = None, col: int | None = None):
+        self.message = message
+        self.goal = goal
+        self.file = file
+        self.line = line
+        self.col = col
+        super().__init__(self.__str__())
+
+    def __str__(self) -> str:
+        where = ""
+        if self.file is not None:
+            where = f"{self.file}:{self.line or 0}:{self.col or 0}: "
+        what = f"goal '{self.goal}': " if self.goal else ""
+        return f"{where}error: {what}{self.message}"
+
+
+# ---------------------------------------------------------------------------
+# Expressions: conditions and dependencies share one small language.
+
+
+@dataclass(frozen=True)
+class Completed:
+    """True when goal ``ref`` is complete; ``ref="this"`` means the goal's own operation is done."""
+
+    ref: str
+
+
+@dataclass(frozen=True)
+class Message:
+    """True once a message with this name has been received (e.g. a CADCAC detection)."""
+
+    name: str
+
+
+@dataclass(frozen=True)
+class AllOf:
+    items: tuple["Expr", ...]
+
+
+@dataclass(frozen=True)
+class AnyOf:
+    items: tuple["Expr", ...]
+
+
+@dataclass(frozen=True)
+class Not:
+    item: "Expr"
+
+
+@dataclass(frozen=True)
+class AtLeast:
+    """True when at least ``k`` of ``items`` are true (k-of-n)."""
+
+    k: int
+    items: tuple["Expr", ...]
+
+
+Expr = Union[Completed, Message, AllOf, AnyOf, Not, AtLeast]
+
+
+def expr_refs(expr: Expr | None) -> Iterator[str]:
+    """Every goal name a expression refers to (``this`` included)."""
+    if expr is None:
+        return
+    if isinstance(expr, Completed):
+        yield expr.ref
+    elif isinstance(expr, Not):
+        yield from expr_refs(expr.item)
+    elif isinstance(expr, (AllOf, AnyOf, AtLeast)):
+        for item in expr.items:
+            yield from expr_refs(item)
+
+
+def expr_messages(expr: Expr | None) -> Iterator[str]:
+    if expr is None:
+        return
+    if isinstance(expr, Message):
+        yield expr.name
+    elif isinstance(expr, Not):
+        yield from expr_messages(expr.item)
+    elif isinstance(expr, (AllOf, AnyOf, AtLeast)):
+        for item in expr.items:
+            yield from expr_messages(item)
+
+
+def evaluate(expr: Expr, complete, messages, this_done: bool = False) -> bool:
+    """Evaluate ``expr``.
+
+    ``complete(name) -> bool`` answers for other goals, ``messages`` is the set
+    of message names received, and ``this_done`` is whether the goal's own
+    operation is done (what ``Completed("this")`` stands for).
+    """
+    if isinstance(expr, Completed):
+        return this_done if expr.ref == THIS else complete(expr.ref)
+    if isinstance(expr, Message):
+        return expr.name in messages
+    if isinstance(expr, AllOf):
+        return all(evaluate(i, complete, messages, this_done) for i in expr.items)
+    if isinstance(expr, AnyOf):
+        return any(evaluate(i, complete, messages, this_done) for i in expr.items)
+    if isinstance(expr, Not):
+        return not evaluate(expr.item, complete, messages, this_done)
+    if isinstance(expr, AtLeast):
+        return sum(1 for i in expr.items if evaluate(i, complete, messages, this_done)) >= expr.k
+    raise PlanError(f"unknown expression {expr!r}")
+
+
+# ---------------------------------------------------------------------------
+# Constraints: predicates on world facts.
+
+
+@dataclass(frozen=True)
+class WorldFacts:
+    """What the deciding vehicle knows of the world when constraints are checked."""
+
+    time_s: float = 0.0
+    battery_fraction: float = 1.0
+    payloads: Mapping[str, bool] = field(default_factory=dict)  # name -> healthy
+
+
+@dataclass(frozen=True)
+class BatteryAbove:
+    """The vehicle's remaining battery fraction is at least ``min_fraction``."""
+
+    min_fraction: float
+
+    def holds(self, facts: WorldFacts) -> bool:
+        return facts.battery_fraction >= self.min_fraction
+
+
+@dataclass(frozen=True)
+class PayloadHealthy:
+    """The vehicle carries payload ``name`` and (when ``healthy``) it reports healthy."""
+
+    name: str
+    healthy: bool = True
+
+    def holds(self, facts: WorldFacts) -> bool:
+        if self.name not in facts.payloads:
+            return False
+        return facts.payloads[self.name] or not self.healthy
+
+
+@dataclass(frozen=True)
+class TimeWindow:
+    """Mission time lies in ``[after_s, before_s]`` (either end may be open)."""
+
+    after_s: float | None = None
+    before_s: float | None = None
+
+    def holds(self, facts: WorldFacts) -> bool:
+        if self.after_s is not None and facts.time_s < self.after_s:
+            return False
+        if self.before_s is not None and facts.time_s > self.before_s:
+            return False
+        return True
+
+
+Constraint = Union[BatteryAbove, PayloadHealthy, TimeWindow]
+
+
+# ---------------------------------------------------------------------------
+# Operations.
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    """Go to a coordinate (local frame, metres: x east, y north, z depth or altitude).
+
+    ``refs`` records which fields were given by a named constant, so that a plan
+    dumps back as it was written. ``enable``, ``absolute``, ``local`` and
+    ``mode`` are the autopilot flags of thesis Figure 5.4, carried through
+    unchanged for vehicle adapters that use them.
+    """
+
+    x: float
+    y: float
+    z: float = 0.0
+    tolerance_m: float = 2.0
+    speed_mps: float | None = None
+    z_mode: str = "depth"  # depth | altitude
+    heading_deg: float | None = None
+    heading_tolerance_deg: float | None = None
+    enable: str | None = None
+    absolute: bool | None = None
+    local: bool | None = None
+    mode: str | None = None
+    refs: tuple[tuple[str, str], ...] = ()
+
+    kind = "waypoint"
+
+    @property
+    def position(self) -> tuple[float, float, float]:
+        return (self.x, self.y, self.z)
+
+
+@dataclass(frozen=True)
+class Hold:
+    """Hold (loiter) for ``duration_s``, at a coordinate when one is given, else where the vehicle is."""
+
+    duration_s: float
+    x: float | None = None
+    y: float | None = None
+    z: float | None = None
+    tolerance_m: float = 2.0
+    refs: tuple[tuple[str, str], ...] = ()
+
+    kind = "hold"
+
+    @property
+    def position(self) -> tuple[float, float, float] | None:
+        if self.x is None or self.y is None:
+            return None
+        return (self.x, self.y, self.z or 0.0)
+
+
+@dataclass(frozen=True)
+class Investigate:
+    """Go to a target and inspect it for ``duration_s``."""
+
+    x: float
+    y: float
+    z: float = 0.0
+    duration_s: float = 10.0
+    tolerance_m: float = 2.0
+    speed_mps: float | None = None
+    refs: tuple[tuple[str, str], ...] = ()
+
+    kind = "investigate"
+
+    @property
+    def position(self) -> tuple[float, float, float]:
+        return (self.x, self.y, self.z)
+
+
+@dataclass(frozen=True)
+class PayloadSwitch:
+    """Switch a payload on or off (on a super-goal: for the whole of its sub-goals)."""
+
+    name: str
+    on: bool = True
+    refs: tuple[tuple[str, str], ...] = ()
+
+    kind = "payload"
+    position = None
+
+
+Operation = Union[Waypoint, Hold, Investigate, PayloadSwitch]
+
+
+# ---------------------------------------------------------------------------
+# Goals and plans.
+
+
+@dataclass(eq=True)
+class Goal:
+    """One node of the plan tree.
+
+    ``condition`` None means the default: a leaf is complete when its own
+    operation is done, a super-goal when all its (non-invalidated) sub-goals
+    are complete. ``dependency`` None means always met. ``priority`` None
+    means inherited from the nearest ancestor that sets one.
+    ``target_template`` marks this goal as the parent under which goals for
+    discovered targets are inserted, from the named template.
+    """
+
+    name: str
+    children: list["Goal"] = field(default_factory=list)
+    operation: Operation | None = None
+    condition: Expr | None = None
+    dependency: Expr | None = None
+    constraints: tuple[Constraint, ...] = ()
+    priority: int | None = None
+    payloads: frozenset[str] = frozenset()
+    execution_lock: bool = False
+    completion_lock: bool = False
+    invalidated: bool = False
+    target_template: str | None = None
+    description: str | None = None
+    line: int | None = field(default=None, compare=False, repr=False)
+
+    @property
+    def is_leaf(self) -> bool:
+        """A goal a vehicle can execute; a target container is never a leaf, even while empty."""
+        return not self.children and self.target_template is None
+
+    def walk(self) -> Iterator["Goal"]:
+        """This goal and every descendant, depth first, in document order."""
+        stack = [self]
+        while stack:
+            goal = stack.pop()
+            yield goal
+            stack.extend(reversed(goal.children))
+
+    def effective_condition(self) -> Expr:
+        if self.condition is not None:
+            return self.condition
+        if not self.children and self.target_template is None:
+            return Completed(THIS)
+        live = tuple(Completed(c.name) for c in self.children if not c.invalidated)
+        return AllOf(live)
+
+
+@dataclass(frozen=True)
+class Target:
+    """A discovered target, identified by the vehicle that found it (thesis 5.5.4)."""
+
+    auv: int
+    seq: int
+    x: float
+    y: float
+    z: float = 0.0
+
+    @property
+    def goal_name(self) -> str:
+        return target_goal_name(self.auv, self.seq)
+
+
+def target_goal_name(auv: int, seq: int) -> str:
+    return f"Target {auv}.{seq}"
+
+
+def distance_xy(a, b) -> float:
+    return math.hypot(a[0] - b[0], a[1] - b[1])
+
+
+class Plan:
+    """A BIIMAPS plan: the goal tree, named constants, templates and an optional geodetic origin.
+
+    Goals are indexed by name; every goal also has a stable integer ``goal_id``
+    (document order at load; inserted goals take the next free id on each
+    vehicle, so across vehicles targets are named, never numbered).
+    """
+
+    def __init__(self, root: Goal, *, name: str | None = None,
+                 constants: Mapping[str, float] | None = None,
+                 templates: Mapping[str, Goal] | None = None,
+                 origin: tuple[float, float, float] | None = None,
+                 source: str | None = None):
+        self.root = root
+        self.name = name or root.name
+        self.constants: dict[str, float] = dict(constants or {})
+        self.templates: dict[str, Goal] = dict(templates or {})
+        self.origin = origin
+        self.source = source
+        self._index: dict[str, Goal] = {}
+        self._parent: dict[str, str | None] = {}
+        self._ids: dict[str, int] = {}
+        self._order: list[str] = []
+        self._reindex()
+
+    # -- structure ---------------------------------------------------------
+
+    def _reindex(self) -> None:
+        self._index.clear()
+        self._parent.clear()
+        self._order.clear()
+        stack: list[tuple[Goal, str | None]] = [(self.root, None)]
+        while stack:
+            goal, parent = stack.pop()
+            if goal.name in self._index:
+                raise PlanError("duplicate goal name", goal=goal.name, file=self.source, line=goal.line)
+            self._index[goal.name] = goal
+            self._parent[goal.name] = parent
+            self._order.append(goal.name)
+            if goal.name not in self._ids:
+                self._ids[goal.name] = len(self._ids)
+            stack.extend((c, goal.name) for c in reversed(goal.children))
+
+    def __contains__(self, name: str) -> bool:
+        return name in self._index
+
+    def __getitem__(self, name: str) -> Goal:
+        try:
+            return self._index[name]
+        except KeyError:
+            raise PlanError("no such goal in the plan", goal=name) from None
+
+    def __len__(self) -> int:
+        return len(self._index)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Plan):
+            return NotImplemented
+        return (self.root == other.root and self.name == other.name
+                and self.constants == other.constants and self.templates == other.templates
+                and self.origin == other.origin)
+
+    def goals(self) -> Iterator[Goal]:
+        """Every goal in document order."""
+        return (self._index[n] for n in self._order)
+
+    def names(self) -> list[str]:
+        return list(self._order)
+
+    def leaves(self) -> Iterator[Goal]:
+        return (g for g in self.goals() if g.is_leaf)
+
+    def parent(self, name: str) -> Goal | None:
+        p = self._parent[name]
+        return None if p is None else self._index[p]
+
+    def ancestors(self, name: str) -> Iterator[Goal]:
+        """Parent, grandparent, ... up to the root."""
+        p = self._parent[name]
+        while p is not None:
+            yield self._index[p]
+            p = self._parent[p]
+
+    def is_within(self, name: str, ancestor: str) -> bool:
+        return name == ancestor or any(a.name == ancestor for a in self.ancestors(name))
+
+    def goal_id(self, name: str) -> int:
+        return self._ids[name]
+
+    def depth(self, name: str) -> int:
+        return sum(1 for _ in self.ancestors(name))
+
+    # -- derived per-goal facts (cheap, used on the hot path) -----------------
+
+    def priority_of(self, name: str) -> int:
+        goal = self._index[name]
+        if goal.priority is not None:
+            return goal.priority
+        for a in self.ancestors(name):
+            if a.priority is not None:
+                return a.priority
+        return DEFAULT_PRIORITY
+
+    def payloads_needed(self, name: str) -> frozenset[str]:
+        """Payloads the goal and all its ancestors require."""
+        need = set(self._index[name].payloads)
+        for a in self.ancestors(name):
+            need |= a.payloads
+        return frozenset(need)
+
+    def execution_locks(self, name: str) -> tuple[str, ...]:
+        """Execution-locked ancestors of a goal, innermost first."""
+        return tuple(a.name for a in self.ancestors(name) if a.execution_lock)
+
+    def completion_locks(self, name: str) -> tuple[str, ...]:
+        return tuple(a.name for a in self.ancestors(name) if a.completion_lock)
+
+    def location(self, name: str) -> tuple[float, float, float] | None:
+        """Where executing the goal takes a vehicle, if anywhere in particular."""
+        op = self._index[name].operation
+        return None if op is None else op.position
+
+    def combined_operations(self, name: str) -> list[Operation]:
+        """The leaf's operation followed by those of its ancestors that combine with it (5.3.3)."""
+        ops = []
+        goal = self._index[name]
+        if goal.operation is not None:
+            ops.append(goal.operation)
+        ops.extend(a.operation for a in self.ancestors(name) if a.operation is not None)
+        return ops
+
+    def target_parents(self) -> list[Goal]:
+        return [g for g in self.goals() if g.target_template is not None]
+
+    # -- runtime changes -------------------------------------------------------
+
+    def insert_target(self, target: Target, parent: str | None = None) -> Goal:
+        """Add an investigation goal for ``target`` under ``parent`` from its template.
+
+        The goal is named from the discovering vehicle (``Target AUV.SEQ``) so
+        every vehicle gives it the same name. Returns the new goal; inserting
+        the same target twice returns the existing goal.
+        """
+        name = target.goal_name
+        if name in self._index:
+            return self._index[name]
+        if parent is None:
+            parents = self.target_parents()
+            if not parents:
+                raise PlanError("the plan has no goal marked to receive discovered targets "
+                                "(set targetTemplate on a goal)")
+            parent_goal = parents[0]
+        else:
+            parent_goal = self[parent]
+        template_name = parent_goal.target_template
+        if template_name is None or template_name not in self.templates:
+            raise PlanError(f"target template '{template_name}' is not defined", goal=parent_goal.name)
+        goal = instantiate_template(self.templates[template_name], name, target)
+        parent_goal.children.append(goal)
+        self._index[name] = goal
+        self._parent[name] = parent_goal.name
+        self._order.append(name)
+        self._ids[name] = len(self._ids)
+        return goal
+
+    def replace(self, new_mission: Goal) -> None:
+        """Invalidate the current mission (kept, so goal ids stay stable) and append a new one under the root."""
+        clash = [g.name for g in new_mission.walk() if g.name in self._index]
+        if clash:
+            raise PlanError(f"the replacement plan reuses goal names already in the plan: {', '.join(clash[:5])}",
+                            goal=clash[0])
+        for child in self.root.children:
+            child.invalidated = True
+        self.root.children.append(new_mission)
+        self._reindex()
+
+
+def instantiate_template(template: Goal, name: str, target: Target) -> Goal:
+    """Copy a template goal, naming it ``name`` and placing its operation at the target."""
+    op = template.operation
+    if isinstance(op, (Investigate, Waypoint)):
+        op = replace(op, x=target.x, y=target.y, z=target.z)
+    elif isinstance(op, Hold):
+        op = replace(op, x=target.x, y=target.y, z=target.z)
+    elif op is None:
+        op = Investigate(target.x, target.y, target.z)
+    return Goal(
+        name=name,
+        operation=op,
+        condition=template.condition,
+        dependency=template.dependency,
+        constraints=template.constraints,
+        priority=template.priority,
+        payloads=template.payloads,
+        description=f"investigate target found by AUV {target.auv}",
+    )
