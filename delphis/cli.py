@@ -16,7 +16,9 @@ from delphis import __version__
 from delphis.errors import DelphisError
 
 COMMAND_MODULES = [
+    "delphis.viewer.commands",
     "delphis.plan.commands",
+    "delphis.sim.commands",
 ]
 
 

@@ -1,0 +1,347 @@
+"""The mission controller (thesis 5.5): one per vehicle, identical code everywhere.
+
+The agent is driven entirely through its handlers (``on_nav``,
+``on_detection``, ``on_report``) and the timers it sets on its clock; it acts
+only through the vehicle and acoustic ports. It never imports the simulator,
+so the same object runs on the virtual clock, on the wall clock over LCM, and
+on a vehicle behind an autopilot adapter.
+
+Control is a small state machine with the thesis's states: IN_PROGRESS while
+a goal executes, FINISHED when it is done (select the next), BREAK when the
+mission monitor halts it (select again). HOLDING and ACCOMPLISHED are the
+holding pattern and the end.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+from delphis.agent.config import AgentConfig
+from delphis.agent.events import NULL_LOG, EventLog
+from delphis.agent.fleet import FleetDatabase
+from delphis.agent.ports import AcousticPort, Clock, Detection, NavFix, VehiclePort
+from delphis.agent.prediction import AuvMonitor
+from delphis.agent.monitor import MissionMonitor
+from delphis.agent.selection import VehicleState, select_goal
+from delphis.board.board import Board, BoardError, Provenance, Status
+from delphis.comms.report import StatusReport
+from delphis.plan.model import Hold, Investigate, PayloadSwitch, Plan, Target
+
+IN_PROGRESS, FINISHED, BREAK, HOLDING, ACCOMPLISHED = (
+    "IN_PROGRESS", "FINISHED", "BREAK", "HOLDING", "ACCOMPLISHED")
+
+
+class Agent:
+    def __init__(self, config: AgentConfig, plan: Plan, clock: Clock, vehicle: VehiclePort,
+                 acoustic: AcousticPort, log: EventLog = NULL_LOG, journal=None,
+                 on_finish: Callable[[int, str, float], None] | None = None):
+        self.config = config
+        self.auv = config.auv
+        self.board = Board(plan)
+        self.plan = plan
+        self.clock = clock
+        self.vehicle = vehicle
+        self.acoustic = acoustic
+        self.log = log
+        self.journal = journal
+        self.on_finish = on_finish
+        self.fleet = FleetDatabase(config.auv)
+        self.payloads = frozenset(config.payloads)
+        self.state = FINISHED
+        self.goal: str | None = None
+        self.committed: tuple[str, ...] = ()
+        self.x = self.y = self.z = 0.0
+        self.heading = 0.0
+        self.battery = 1.0
+        self.has_fix = False
+        self.started_at: float | None = None
+        self.odometer = 0.0
+        self._last_fix: NavFix | None = None
+        self._hold_timer = None
+        self._holding_since: float | None = None
+        self._target_seq = 0
+        self._beacon_timer = None
+        self._tick_timer = None
+        self.running = False
+        self.auv_monitor = AuvMonitor(self)
+        self.mission_monitor = MissionMonitor(self)
+        if journal is not None:
+            self._restore(journal.replay())
+
+    # -- lifecycle -------------------------------------------------------------
+
+    def start(self) -> None:
+        """Start broadcasting and deciding (5.5.1: the beacon starts before execution)."""
+        self.running = True
+        self.started_at = self.clock.now()
+        self._beacon()
+        self._tick()
+
+    def stop(self) -> None:
+        self.running = False
+        for timer in (self._beacon_timer, self._tick_timer, self._hold_timer):
+            if timer is not None:
+                timer.cancel()
+
+    def _emit(self, event: str, **fields) -> None:
+        if self.log.enabled:
+            self.log.emit(self.clock.now(), self.auv, event, **fields)
+
+    def _journal(self, record: dict) -> None:
+        if self.journal is not None:
+            self.journal.append(record)
+
+    # -- state for decisions ----------------------------------------------------
+
+    def vehicle_state(self) -> VehicleState:
+        return VehicleState(self.auv, self.x, self.y, self.z, self.payloads,
+                            self.clock.now(), self.battery, self._live_commitments())
+
+    def _live_commitments(self) -> tuple[str, ...]:
+        return tuple(c for c in self.committed if not self.board.is_complete(c))
+
+    def in_lock(self) -> bool:
+        """True when this vehicle has started the execution lock its current goal is in."""
+        if self.goal is None or self.goal not in self.plan:
+            return False
+        locks = set(self.plan.execution_locks(self.goal)) | set(self.plan.completion_locks(self.goal))
+        return any(c in locks for c in self._live_commitments())
+
+    # -- handlers ----------------------------------------------------------------
+
+    def on_nav(self, fix: NavFix) -> None:
+        if self._last_fix is not None:
+            self.odometer += math.hypot(fix.x - self._last_fix.x, fix.y - self._last_fix.y)
+        self._last_fix = fix
+        self.x, self.y, self.z = fix.x, fix.y, fix.z
+        self.heading = fix.heading_deg
+        self.battery = fix.battery_fraction
+        self.has_fix = True
+        if self.state == IN_PROGRESS and self._hold_timer is None:
+            self._check_arrival()
+
+    def on_detection(self, det: Detection) -> None:
+        if not self.running or self.state == ACCOMPLISHED:
+            return
+        self._target_seq += 1
+        target = Target(self.auv, self._target_seq, det.x, det.y, det.z)
+        name, new = self.board.learn_target(target, self.config.merge_radius_m)
+        self._journal({"kind": "target", "auv": target.auv, "seq": target.seq,
+                       "x": target.x, "y": target.y, "z": target.z})
+        if new:
+            self._emit("detect", goal=name, x=det.x, y=det.y)
+            self._reconsider()
+
+    def on_report(self, report: StatusReport) -> None:
+        if report.auv == self.auv or not self.running:
+            return
+        now = self.clock.now()
+        if self.fleet.update(report, now):
+            self._emit("register", peer=report.auv)
+        self._emit("receive", **{"from": report.auv}, x=report.x, y=report.y,
+                   current=report.current_goal)
+        for target in report.targets:
+            name, new = self.board.learn_target(target, self.config.merge_radius_m)
+            if new:
+                self._emit("target", goal=name, x=target.x, y=target.y, peer=report.auv)
+                self._journal({"kind": "target", "auv": target.auv, "seq": target.seq,
+                               "x": target.x, "y": target.y, "z": target.z})
+        completed = set()
+        for raw in report.completed:
+            try:
+                completed.add(self.board.resolve(raw))
+            except BoardError:
+                continue  # a goal this plan cannot know yet (e.g. a target in a later page)
+        current = None
+        if report.current_goal is not None:
+            try:
+                current = self.board.resolve(report.current_goal)
+            except BoardError:
+                current = None
+        # Real data replaces predictions (5.5.5); a predicted completion it contradicts rolls back.
+        for goal in self.board.predictions_about(report.auv):
+            contradicted = goal == current or (report.covers_goal(goal) and goal not in completed)
+            if contradicted:
+                for removed in self.board.refute_prediction(goal):
+                    self._emit("rollback", goal=removed, reason=f"AUV {report.auv} reported otherwise")
+        status = Status(Provenance.REPORTED, now, report.auv)
+        for goal in sorted(completed, key=self.plan.goal_id):
+            was = self.board.done.get(goal)
+            self.board.post_done(goal, status)
+            if was is None:
+                self._emit("complete", goal=goal, provenance="reported", by=report.auv)
+                self._journal({"kind": "done", "goal": goal, "by": report.auv})
+        self.board.set_current(report.auv, current)
+        if self.config.monitor:
+            self.mission_monitor.check_conflict(report, current)
+        self._reconsider()
+
+    # -- beacon and tick -----------------------------------------------------------
+
+    def status_report(self) -> StatusReport:
+        targets = []
+        for (auv, seq), name in sorted(self.board.target_alias.items()):
+            t = self.board.targets[name]
+            targets.append(Target(auv, seq, t.x, t.y, t.z))
+        elapsed = 0.0 if self.started_at is None else self.clock.now() - self.started_at
+        avg = self.odometer / elapsed if elapsed > 0 else self.config.speed_mps
+        return StatusReport(
+            auv=self.auv, vehicle_type=self.config.vehicle_type, t=self.clock.now(),
+            x=self.x, y=self.y, z=self.z, speed_mps=max(avg, 0.0) if elapsed > 30 else self.config.speed_mps,
+            current_goal=self.goal, in_lock=self.in_lock(),
+            completed=tuple(self.board.completed()), targets=tuple(targets),
+            battery_fraction=self.battery, payloads=tuple(sorted(self.payloads)))
+
+    def _beacon(self) -> None:
+        if not self.running:
+            return
+        report = self.status_report()
+        self._emit("send", x=self.x, y=self.y, current=self.goal)
+        self.acoustic.broadcast(report)
+        self._beacon_timer = self.clock.call_later(self.config.broadcast_interval_s, self._beacon)
+
+    def _tick(self) -> None:
+        if not self.running:
+            return
+        if self.state != ACCOMPLISHED:
+            if self.config.prediction:
+                self.auv_monitor.predict()
+            if self.config.monitor and self.state == IN_PROGRESS:
+                self.mission_monitor.check_better_goal()
+            if self.state != IN_PROGRESS:
+                self._decide()
+        self._tick_timer = self.clock.call_later(self.config.tick_s, self._tick)
+
+    def _reconsider(self) -> None:
+        """Something changed on the board: re-decide if idle, or let the monitor look."""
+        if self.state == ACCOMPLISHED:
+            return
+        if self.state == IN_PROGRESS:
+            if self.config.monitor:
+                self.mission_monitor.check_better_goal()
+        else:
+            self._decide()
+
+    # -- deciding and executing ----------------------------------------------------
+
+    def _decide(self) -> None:
+        if self.board.mission_complete():
+            self._accomplish()
+            return
+        if not self.has_fix:
+            return
+        goal = select_goal(self.board, self.vehicle_state())
+        if goal is None:
+            if self.state != HOLDING:
+                self.state = HOLDING
+                self._holding_since = self.clock.now()
+                self.vehicle.hold()
+                self._emit("hold")
+            return
+        self._execute(goal)
+
+    def _execute(self, goal: str) -> None:
+        self.goal = goal
+        self.state = IN_PROGRESS
+        self.board.set_current(self.auv, goal)
+        self._emit("execute", goal=goal)
+        ops = self.plan.combined_operations(goal)
+        for op in ops:
+            if isinstance(op, PayloadSwitch):
+                self.vehicle.payload(op.name, op.on)
+        op = ops[0] if ops else None
+        if op is None or isinstance(op, PayloadSwitch):
+            self._finish()
+            return
+        loc = op.position
+        if loc is None:  # hold where we are
+            self.vehicle.hold()
+            self._start_hold(op)
+            return
+        speed = getattr(op, "speed_mps", None) or self.config.speed_mps
+        self.vehicle.goto(loc[0], loc[1], loc[2], speed, op.tolerance_m)
+        self._check_arrival()
+
+    def _check_arrival(self) -> None:
+        op = self.plan[self.goal].operation
+        loc = op.position if op is not None else None
+        if loc is None:
+            return
+        if math.hypot(self.x - loc[0], self.y - loc[1]) <= op.tolerance_m:
+            if isinstance(op, (Hold, Investigate)) and op.duration_s > 0:
+                self.vehicle.hold()
+                self._start_hold(op)
+            else:
+                self._finish()
+
+    def _start_hold(self, op) -> None:
+        goal = self.goal
+
+        def done():
+            self._hold_timer = None
+            if self.goal == goal and self.state == IN_PROGRESS:
+                self._finish()
+
+        self._hold_timer = self.clock.call_later(op.duration_s, done)
+
+    def _finish(self) -> None:
+        goal = self.goal
+        now = self.clock.now()
+        self._emit("finish", goal=goal)
+        was = self.board.done.get(goal)
+        self.board.post_done(goal, Status(Provenance.OBSERVED, now, self.auv))
+        if was is None or was.provenance is not Provenance.OBSERVED:
+            self._emit("complete", goal=goal, provenance="observed", by=self.auv)
+        self._journal({"kind": "done", "goal": goal, "by": self.auv})
+        locks = [c for c in self.plan.completion_locks(goal) if not self.board.is_complete(c)]
+        self.committed = tuple(locks)
+        if self.on_finish is not None:
+            self.on_finish(self.auv, goal, now)
+        self.goal = None
+        self.board.set_current(self.auv, None)
+        self.state = FINISHED
+        self._decide()
+
+    def abort(self, reason: str) -> None:
+        """Stop the current goal and return it to ready (5.5.6: BREAK)."""
+        if self.goal is None:
+            return
+        self._emit("abort", goal=self.goal, reason=reason)
+        if self._hold_timer is not None:
+            self._hold_timer.cancel()
+            self._hold_timer = None
+        self.goal = None
+        self.board.set_current(self.auv, None)
+        self.state = BREAK
+
+    def yield_lock(self, locks) -> None:
+        self.committed = tuple(c for c in self.committed if c not in set(locks))
+
+    def _accomplish(self) -> None:
+        self.state = ACCOMPLISHED
+        self.goal = None
+        self.board.set_current(self.auv, None)
+        self.vehicle.stop()
+        self._emit("accomplished")
+
+    # -- crash safety ------------------------------------------------------------
+
+    def _restore(self, records) -> None:
+        """Rebuild what a previous run of this agent had learned from its journal."""
+        for rec in records:
+            kind = rec.get("kind")
+            if kind == "target":
+                target = Target(int(rec["auv"]), int(rec["seq"]), float(rec["x"]), float(rec["y"]),
+                                float(rec.get("z", 0.0)))
+                self.board.learn_target(target, self.config.merge_radius_m)
+                if target.auv == self.auv:
+                    self._target_seq = max(self._target_seq, target.seq)
+            elif kind == "done":
+                try:
+                    goal = self.board.resolve(rec["goal"])
+                except BoardError:
+                    continue
+                by = rec.get("by")
+                prov = Provenance.OBSERVED if by == self.auv else Provenance.REPORTED
+                self.board.post_done(goal, Status(prov, 0.0, by))

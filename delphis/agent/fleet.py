@@ -1,0 +1,71 @@
+"""The AUV database (thesis 5.4): what this vehicle knows of every peer.
+
+Static data (type, payloads, cruise speed) comes from reports or the fleet
+configuration; variable data (last report, when it was heard, average speed)
+from reports. The prediction fields hold the AUV monitor's running estimate of
+a silent peer; a real report always replaces them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from delphis.comms.report import StatusReport
+
+
+@dataclass
+class PeerRecord:
+    auv: int
+    vehicle_type: str = "unknown"
+    payloads: frozenset[str] = frozenset()
+    speed_mps: float = 0.0
+    last_report: StatusReport | None = None
+    last_heard: float = float("-inf")
+    reports_heard: int = 0
+    # The AUV monitor's estimate while the peer is silent.
+    predicting: bool = False
+    pred_t: float = 0.0
+    pred_x: float = 0.0
+    pred_y: float = 0.0
+    pred_goal: str | None = None
+    pred_committed: tuple[str, ...] = ()
+    # (goal, t0, x0, y0, goal location, travel s, dwell s) of the predicted step in progress
+    pred_leg: tuple | None = None
+
+    def position(self) -> tuple[float, float]:
+        if self.predicting:
+            return (self.pred_x, self.pred_y)
+        r = self.last_report
+        return (r.x, r.y) if r is not None else (0.0, 0.0)
+
+
+@dataclass
+class FleetDatabase:
+    me: int
+    peers: dict[int, PeerRecord] = field(default_factory=dict)
+
+    def record(self, auv: int) -> PeerRecord:
+        rec = self.peers.get(auv)
+        if rec is None:
+            rec = self.peers[auv] = PeerRecord(auv)
+        return rec
+
+    def update(self, report: StatusReport, now: float) -> bool:
+        """Store a report; returns True when the peer is heard for the first time."""
+        rec = self.peers.get(report.auv)
+        new = rec is None or rec.reports_heard == 0
+        rec = self.record(report.auv)
+        rec.vehicle_type = report.vehicle_type
+        rec.payloads = frozenset(report.payloads)
+        if report.speed_mps > 0:
+            rec.speed_mps = report.speed_mps
+        rec.last_report = report
+        rec.last_heard = now
+        rec.reports_heard += 1
+        rec.predicting = False
+        rec.pred_goal = None
+        rec.pred_leg = None
+        return new
+
+    def known(self) -> list[int]:
+        return sorted(self.peers)

@@ -1,0 +1,94 @@
+"""Goal selection (thesis 5.5.3, Figure 5.7): one pure function.
+
+The same function decides for this vehicle and, in prediction (5.5.5), for a
+silent peer given its last known state. There is no second copy of the
+decision logic anywhere.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from delphis.board.board import Board
+from delphis.plan.model import WorldFacts
+
+
+@dataclass(frozen=True)
+class VehicleState:
+    """What selection needs to know about the deciding vehicle."""
+
+    auv: int
+    x: float
+    y: float
+    z: float = 0.0
+    payloads: frozenset[str] = frozenset()
+    time_s: float = 0.0
+    battery_fraction: float = 1.0
+    # Completion-locked super-goals this vehicle has started and must finish first (5.3.5).
+    committed: tuple[str, ...] = ()
+
+    def facts(self) -> WorldFacts:
+        return WorldFacts(time_s=self.time_s, battery_fraction=self.battery_fraction,
+                          payloads={p: True for p in self.payloads})
+
+
+def locks_held_by_others(board: Board, auv: int) -> set[str]:
+    """Execution-locked super-goals inside which some other vehicle is executing."""
+    held: set[str] = set()
+    plan = board.plan
+    for other, goal in board.current.items():
+        if other != auv and goal in plan:
+            held.update(plan.execution_locks(goal))
+    return held
+
+
+def candidate_goals(board: Board, me: VehicleState) -> list[str]:
+    """Steps (2)-(5) of Figure 5.7: available goals this vehicle may attempt."""
+    plan = board.plan
+    in_progress = {g for a, g in board.current.items() if a != me.auv}
+    held = locks_held_by_others(board, me.auv)
+    facts = me.facts()
+    out = []
+    for name in board.available(facts):
+        if name in in_progress:
+            continue
+        if held and any(lock in held for lock in plan.execution_locks(name)):
+            continue
+        if not plan.payloads_needed(name) <= me.payloads:
+            continue
+        out.append(name)
+    committed = [c for c in me.committed if c in plan and not board.is_complete(c) and c not in held]
+    if committed:
+        inside = [n for n in out if any(plan.is_within(n, c) for c in committed)]
+        return inside
+    return out
+
+
+def goal_distance(board: Board, name: str, x: float, y: float) -> float:
+    loc = board.plan.location(name)
+    if loc is None:
+        return 0.0
+    return math.hypot(loc[0] - x, loc[1] - y)
+
+
+def select_goal(board: Board, me: VehicleState) -> str | None:
+    """The best goal for vehicle ``me`` now, or None (hold).
+
+    Highest priority first, then the closest; ties go to the goal first in the
+    plan, so every vehicle computing this on the same data gets the same answer.
+    """
+    candidates = candidate_goals(board, me)
+    if not candidates:
+        return None
+    plan = board.plan
+    top = max(plan.priority_of(n) for n in candidates)
+    best = None
+    best_key = None
+    for name in candidates:
+        if plan.priority_of(name) != top:
+            continue
+        key = (goal_distance(board, name, me.x, me.y), plan.goal_id(name))
+        if best_key is None or key < best_key:
+            best, best_key = name, key
+    return best

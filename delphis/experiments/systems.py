@@ -1,0 +1,115 @@
+"""Coordination systems, found by name in one registry.
+
+A system turns a scenario's fleet into per-vehicle controllers. DELPHIS and
+its variants are built in; the thesis baselines (``stoplight``, ``single``)
+live in :mod:`delphis.experiments.baselines`; a researcher's own package adds
+more through the ``delphis.systems`` entry point group, without editing this
+project (see docs/systems.md)::
+
+    [project.entry-points."delphis.systems"]
+    greedy = "mypkg.greedy:GreedySystem"
+
+A controller is anything with ``start()``, ``stop()``, ``on_nav(fix)``,
+``on_detection(det)``, ``on_report(report)`` and a boolean ``accomplished``,
+driven through the same ports as :class:`delphis.agent.agent.Agent`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from importlib.metadata import entry_points
+from typing import Callable, Protocol
+
+from delphis.agent.agent import ACCOMPLISHED, Agent
+from delphis.agent.config import VARIANTS, AgentConfig, variant
+from delphis.errors import DelphisError
+
+
+class SystemError_(DelphisError):
+    """An unknown or broken coordination system."""
+
+
+@dataclass
+class ControllerContext:
+    """Everything a system needs to build one vehicle's controller."""
+
+    spec: object  # delphis.sim.scenario.VehicleSpec
+    fleet: list  # every VehicleSpec in the run
+    plan: object  # this vehicle's own copy of the plan
+    clock: object
+    vehicle: object
+    acoustic: object
+    log: object
+    on_finish: Callable[[int, str, float], None] | None = None
+    journal: object = None
+
+
+class System(Protocol):
+    name: str
+
+    def fleet(self, vehicles: list) -> list:
+        """The vehicles this system runs, given the scenario's (``single`` keeps one)."""
+
+    def controller(self, ctx: ControllerContext): ...
+
+
+def agent_config(spec, **overrides) -> AgentConfig:
+    cfg = AgentConfig(auv=spec.id, name=spec.name, vehicle_type=spec.type, speed_mps=spec.speed_mps,
+                      payloads=tuple(spec.payloads), broadcast_interval_s=spec.broadcast_interval_s)
+    return replace(cfg, **overrides) if overrides else cfg
+
+
+class AgentController(Agent):
+    """The DELPHIS agent seen as a controller."""
+
+    @property
+    def accomplished(self) -> bool:
+        return self.state == ACCOMPLISHED
+
+
+@dataclass
+class DelphisSystem:
+    name: str = "delphis"
+
+    def fleet(self, vehicles: list) -> list:
+        return list(vehicles)
+
+    def controller(self, ctx: ControllerContext):
+        cfg = variant(agent_config(ctx.spec), self.name)
+        return AgentController(cfg, ctx.plan, ctx.clock, ctx.vehicle, ctx.acoustic, ctx.log,
+                               journal=ctx.journal, on_finish=ctx.on_finish)
+
+
+BUILTIN: dict[str, Callable[[], object]] = {name: (lambda n=name: DelphisSystem(n)) for name in VARIANTS}
+
+
+def _baselines() -> dict[str, Callable[[], object]]:
+    try:
+        from delphis.experiments import baselines
+    except ImportError:  # pragma: no cover - baselines ship with the package
+        return {}
+    return dict(getattr(baselines, "SYSTEMS", {}))
+
+
+def registry() -> dict[str, Callable[[], object]]:
+    """Every system name known: built in, baselines, then entry points (which may not shadow)."""
+    known = dict(BUILTIN)
+    known.update(_baselines())
+    for ep in sorted(entry_points(group="delphis.systems"), key=lambda e: e.name):
+        if ep.name not in known:
+            known[ep.name] = ep.load
+    return known
+
+
+def get_system(name: str):
+    known = registry()
+    if name not in known:
+        raise SystemError_(f"unknown system '{name}' (known: {', '.join(sorted(known))})")
+    factory = known[name]
+    obj = factory()
+    # An entry point may name a class (call it) or an instance.
+    if isinstance(obj, type):
+        obj = obj()
+    if not hasattr(obj, "controller") or not hasattr(obj, "fleet"):
+        raise SystemError_(f"system '{name}' does not provide fleet() and controller()")
+    return obj

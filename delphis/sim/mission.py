@@ -1,0 +1,123 @@
+"""What a scenario's [mission] section turns into: a plan, world targets and sensor range.
+
+Checks that need both the plan and the fleet happen here, at load time,
+before anything runs: a goal needing a payload no vehicle carries, or a frame
+that cannot carry the plan, is refused with a message saying what to change.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from delphis.plan.model import Plan
+from delphis.sim.scenario import Scenario, ScenarioError
+
+
+@dataclass
+class Mission:
+    name: str
+    plan: Plan
+    targets: list
+    detection_radius_m: float
+    # A finished investigation counts for the world target within this distance.
+    target_match_radius_m: float = 4.0
+
+    def check_fleet(self, fleet) -> None:
+        carried = set()
+        for spec in fleet:
+            carried |= set(spec.payloads)
+        needs = [(g.name, self.plan.payloads_needed(g.name)) for g in self.plan.leaves()]
+        for name, template in self.plan.templates.items():
+            needs.append((f"template {name}", frozenset(template.payloads)))
+        for name, need in needs:
+            missing = need - carried
+            if missing:
+                raise ScenarioError(
+                    f"goal '{name}' needs payload(s) {', '.join(sorted(missing))} that no vehicle carries; "
+                    f"add it to a [[vehicle]] payloads list")
+
+    def codec(self, name: str, fleet) -> "FrameRelay | None":
+        """None passes reports as objects (the fast default); ``frame32`` sends real 32-byte frames."""
+        if name == "full":
+            return None
+        if name == "frame32":
+            return FrameRelay(self.plan, max(spec.id for spec in fleet))
+        raise ScenarioError(f"unknown codec '{name}' (known: full, frame32)")
+
+    def header(self, scenario: Scenario, crafts) -> dict:
+        plan = self.plan
+        goals = []
+        for g in plan.goals():
+            loc = plan.location(g.name)
+            parent = plan.parent(g.name)
+            op = g.operation
+            goals.append({
+                "name": g.name, "parent": parent.name if parent else None, "leaf": g.is_leaf,
+                "kind": op.kind if op is not None else None,
+                "x": loc[0] if loc else None, "y": loc[1] if loc else None, "z": loc[2] if loc else None,
+                "priority": plan.priority_of(g.name),
+                "execution_lock": g.execution_lock, "completion_lock": g.completion_lock,
+                "target_container": g.target_template is not None,
+            })
+        vehicles = [{"id": c.spec.id, "name": c.spec.name, "type": c.spec.type, "speed_mps": c.spec.speed_mps,
+                     "payloads": list(c.spec.payloads), "start": list(c.spec.start),
+                     "start_delay_s": c.spec.start_delay_s}
+                    for c in sorted(crafts.values(), key=lambda c: c.spec.id)]
+        ch = scenario.channel
+        return {
+            "seed": scenario.seed, "system": scenario.system, "vignette": self.name,
+            "plan": {"name": plan.name, "origin": list(plan.origin) if plan.origin else None, "goals": goals},
+            "vehicles": vehicles, "targets": [list(t) for t in self.targets],
+            "channel": {"model": ch.model, "success": ch.success, "max_blackout_s": ch.max_blackout_s},
+            "detection_radius_m": self.detection_radius_m,
+        }
+
+
+class FrameRelay:
+    """Puts every broadcast through the 32-byte modem frame, one encoder per sender.
+
+    Building the codec checks the frame budget, so a plan or fleet too large
+    for the frame is refused before the run starts.
+    """
+
+    def __init__(self, plan: Plan, max_auvs: int):
+        from delphis.comms.frame import FrameCodec
+
+        self._make = lambda: FrameCodec(plan, max_auvs)
+        self._decoder = self._make()
+        self._encoders: dict[int, object] = {}
+
+    def relay(self, sender: int, report):
+        enc = self._encoders.get(sender)
+        if enc is None:
+            enc = self._encoders[sender] = self._make()
+        return self._decoder.decode(enc.encode(report))
+
+
+def build_mission(scenario: Scenario) -> Mission:
+    from delphis.plan.vignettes import build_vignette
+    from delphis.plan.xml import load_plan
+
+    m = scenario.mission
+    radius = scenario.sensor.detection_radius_m
+    if m.plan is not None:
+        path = Path(m.plan)
+        plan = load_plan(path)
+        targets = list(scenario.targets or [])
+        name = plan.name
+        radius = radius if radius is not None else 5.0
+    else:
+        options = {k: v for k, v in (("legs", m.legs), ("leg_length_m", m.leg_length_m),
+                                     ("spacing_m", m.spacing_m)) if v is not None}
+        v = build_vignette(m.vignette, lock_search=m.lock_search,
+                           origin=tuple(m.origin) if m.origin else None, **options)
+        plan = v.plan
+        targets = list(scenario.targets) if scenario.targets is not None else list(v.targets)
+        name = v.name
+        radius = radius if radius is not None else v.detection_radius_m
+    targets = [tuple(float(c) for c in t) + (0.0,) * (3 - len(t)) for t in targets]
+    if radius <= 0:
+        raise ScenarioError("sensor.detection_radius_m must be positive")
+    return Mission(name=name, plan=plan, targets=targets, detection_radius_m=radius,
+                   target_match_radius_m=max(4.0, 3 * scenario.sensor.position_noise_m + 2.0))

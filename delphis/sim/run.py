@@ -1,0 +1,246 @@
+"""One simulated mission: a scenario in, a summary of ground-truth metrics out.
+
+The simulator owns the world (vehicles, targets, the acoustic channel, the
+clock) and drives each vehicle's controller through the agent's ports. Every
+figure in the summary is counted from what the simulator saw happen, never
+from any agent's beliefs (thesis 6.5.2; counting rules in docs/metrics.md):
+
+- a goal is *achieved* when a vehicle finishes it while physically within the
+  goal's tolerance of its location (targets are identified by the world target
+  they really are, so two vehicles' names for one mine count as one goal);
+- ``goals_total`` is the leaf goals of the plan plus each real target found;
+- ``goals_missed`` those never achieved; ``goals_redundant`` each extra time a
+  goal was achieved again, by anyone;
+- ``mission_time_s`` runs from the first start until the last vehicle stops
+  (mission accomplished, battery exhausted or the time limit).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import random
+import time
+from dataclasses import dataclass, field
+
+from delphis.agent.events import NULL_LOG, EventLog
+from delphis.agent.ports import NavFix
+from delphis.comms.channels import make_channel
+from delphis.experiments.systems import ControllerContext, get_system
+from delphis.plan.model import Plan
+from delphis.sim.kernel import EventKernel
+from delphis.sim.mission import Mission, build_mission
+from delphis.sim.scenario import Scenario, ScenarioError
+from delphis.sim.truth import GroundTruth
+from delphis.sim.vehicle import SimVehicle, VehicleParams
+from delphis.sim.world import DetectionSensor, World
+
+PHYSICS_DT_S = 1.0
+SOUND_SPEED_MPS = 1500.0
+# Simulation priorities at equal times: physics, then deliveries, then agents' timers.
+PRIO_PHYSICS, PRIO_DELIVERY = -2, -1
+
+
+class _Acoustic:
+    """The simulated acoustic port of one vehicle."""
+
+    def __init__(self, sim: "Simulation", auv: int):
+        self.sim = sim
+        self.auv = auv
+
+    def broadcast(self, report) -> None:
+        self.sim.broadcast(self.auv, report)
+
+
+@dataclass
+class _Craft:
+    spec: object
+    vehicle: SimVehicle
+    controller: object = None
+    started: bool = False
+    stopped_at: float | None = None
+    stop_reason: str | None = None
+    goals: list = field(default_factory=list)
+
+
+class Simulation:
+    def __init__(self, scenario: Scenario, mission: Mission | None = None, log: EventLog = NULL_LOG,
+                 pos_interval_s: float = 1.0):
+        self.scenario = scenario
+        self.mission = mission or build_mission(scenario)
+        self.log = log
+        self.pos_interval_s = pos_interval_s
+        self.rng = random.Random(scenario.seed)
+        self.kernel = EventKernel()
+        self.channel = make_channel(scenario.channel.model, scenario.channel.success,
+                                    scenario.channel.max_blackout_s, self.rng)
+        self.world = World(list(self.mission.targets))
+        self.sensor = DetectionSensor(self.world, self.mission.detection_radius_m,
+                                      scenario.sensor.position_noise_m, self.rng)
+        self.system = get_system(scenario.system)
+        fleet = self.system.fleet(list(scenario.vehicles))
+        if not fleet:
+            raise ScenarioError(f"{scenario.source or 'scenario'}: the fleet is empty")
+        self.mission.check_fleet(fleet)
+        self.codec = self.mission.codec(scenario.codec, fleet)
+        self.crafts: dict[int, _Craft] = {}
+        for spec in fleet:
+            params = VehicleParams(speed_mps=spec.speed_mps, max_turn_rate_dps=spec.turn_rate_dps,
+                                   max_accel_mps2=spec.accel_mps2, endurance_s=spec.endurance_s)
+            vehicle = SimVehicle(*spec.start, params=params)
+            craft = _Craft(spec, vehicle)
+            ctx = ControllerContext(spec=spec, fleet=fleet, plan=copy.deepcopy(self.mission.plan),
+                                    clock=self.kernel, vehicle=vehicle, acoustic=_Acoustic(self, spec.id),
+                                    log=log, on_finish=self._on_finish)
+            craft.controller = self.system.controller(ctx)
+            self.crafts[spec.id] = craft
+        self.truth = GroundTruth([g.name for g in self.mission.plan.leaves() if not g.invalidated],
+                                 list(self.mission.targets), self.mission.target_match_radius_m)
+        self.frames_sent = 0
+        self.frames_delivered = 0
+        self._blackouts_logged = 0
+        self._next_pos = 0.0
+        self.first_start = min(s.start_delay_s for s in fleet)
+
+    # -- the world's side of the ports ------------------------------------------
+
+    def broadcast(self, sender: int, report) -> None:
+        now = self.kernel.now()
+        self.frames_sent += 1
+        src = self.crafts[sender].vehicle
+        if self.codec is not None:
+            report = self.codec.relay(sender, report)
+        for rid in self.crafts:
+            if rid == sender:
+                continue
+            craft = self.crafts[rid]
+            if not craft.started or craft.stopped_at is not None and craft.stop_reason != "accomplished":
+                continue
+            if not self.channel.delivers(now, sender, rid):
+                continue
+            dist = math.hypot(craft.vehicle.x - src.x, craft.vehicle.y - src.y)
+            self.frames_delivered += 1
+            self.kernel.call_later(dist / SOUND_SPEED_MPS, lambda c=craft.controller, r=report: c.on_report(r),
+                                   priority=PRIO_DELIVERY)
+
+    def _on_finish(self, auv: int, goal: str, t: float) -> None:
+        craft = self.crafts[auv]
+        plan: Plan = craft.controller.plan
+        op = plan[goal].operation
+        is_target = goal in getattr(craft.controller.board, "targets", {})
+        v = craft.vehicle
+        if self.truth.finished(auv, goal, t, (v.x, v.y), plan.location(goal),
+                               getattr(op, "tolerance_m", 0.0), is_target):
+            craft.goals.append(goal)
+            if self.log.enabled:
+                self.log.emit(t, auv, "achieve", goal=goal)
+
+    # -- the clock's side -------------------------------------------------------
+
+    def _start(self, craft: _Craft) -> None:
+        craft.started = True
+        v = craft.vehicle
+        craft.controller.on_nav(NavFix(self.kernel.now(), v.x, v.y, v.z, v.heading_deg, v.speed_mps,
+                                       v.battery_fraction))
+        craft.controller.start()
+
+    def _physics(self) -> None:
+        now = self.kernel.now()
+        log_pos = self.log.enabled and now >= self._next_pos
+        if log_pos:
+            self._next_pos = now + self.pos_interval_s
+            self._log_blackouts(now)
+        for craft in self.crafts.values():
+            if not craft.started or craft.stopped_at is not None:
+                continue
+            v = craft.vehicle
+            x0, y0, x1, y1 = v.step(PHYSICS_DT_S)
+            ctl = craft.controller
+            if v.exhausted:
+                self._stop(craft, "battery_exhausted")
+                continue
+            for det in self.sensor.check(craft.spec.id, x0, y0, x1, y1, now):
+                self.truth.detected(det.x, det.y)
+                ctl.on_detection(det)
+            ctl.on_nav(NavFix(now, v.x, v.y, v.z, v.heading_deg, v.speed_mps, v.battery_fraction))
+            if log_pos:
+                self.log.emit(now, craft.spec.id, "pos", x=v.x, y=v.y, z=v.z, heading=v.heading_deg,
+                              speed=v.speed_mps, battery=v.battery_fraction)
+            if ctl.accomplished and craft.stopped_at is None:
+                self._stop(craft, "accomplished")
+        if all(c.stopped_at is not None for c in self.crafts.values()):
+            return
+        self.kernel.call_later(PHYSICS_DT_S, self._physics, priority=PRIO_PHYSICS)
+
+    def _log_blackouts(self, now: float) -> None:
+        spans = self.channel.blackouts_until(now)
+        for start, end in spans[self._blackouts_logged:]:
+            self.log.emit(start, None, "blackout", until=end)
+        self._blackouts_logged = len(spans)
+
+    def _stop(self, craft: _Craft, reason: str) -> None:
+        craft.stopped_at = self.kernel.now()
+        craft.stop_reason = reason
+        if reason != "accomplished":
+            craft.controller.stop()
+            if self.log.enabled:
+                self.log.emit(craft.stopped_at, craft.spec.id, reason)
+
+    def _done(self) -> bool:
+        return all(c.stopped_at is not None for c in self.crafts.values())
+
+    # -- running ----------------------------------------------------------------
+
+    def run(self) -> dict:
+        wall0 = time.perf_counter()
+        if self.log.enabled:
+            self.log.emit(0.0, None, "run", **self.mission.header(self.scenario, self.crafts))
+        for craft in self.crafts.values():
+            self.kernel.schedule(craft.spec.start_delay_s, lambda c=craft: self._start(c))
+        self.kernel.schedule(self.first_start, self._physics, priority=PRIO_PHYSICS)
+        limit = self.scenario.time_limit_s
+        self.events_processed = self.kernel.run(until=limit, stop=self._done)
+        now = min(self.kernel.now(), limit)
+        for craft in self.crafts.values():
+            if craft.stopped_at is None:
+                craft.stopped_at = now if craft.started else now
+                craft.stop_reason = "time_limit"
+                if self.log.enabled:
+                    self.log.emit(now, craft.spec.id, "time_limit")
+        summary = self.summary(time.perf_counter() - wall0)
+        if self.log.enabled:
+            self.log.emit(now, None, "end", **{k: v for k, v in summary.items()
+                                               if k not in ("vehicles", "wall_s")})
+        return summary
+
+    def summary(self, wall_s: float) -> dict:
+        stops = [c.stopped_at for c in self.crafts.values()]
+        exhausted = sum(1 for c in self.crafts.values() if c.stop_reason == "battery_exhausted")
+        completed = all(c.stop_reason == "accomplished" for c in self.crafts.values())
+        s = self.scenario
+        return {
+            "system": s.system,
+            "vignette": self.mission.name,
+            "auvs": len(self.crafts),
+            "comms": s.channel.success if s.channel.model != "perfect" else 1.0,
+            "channel": s.channel.model,
+            "seed": s.seed,
+            "completed": completed,
+            "mission_time_s": round(max(stops) - self.first_start, 3),
+            **self.truth.metrics(),
+            "battery_exhausted": exhausted,
+            "frames_sent": self.frames_sent,
+            "frames_delivered": self.frames_delivered,
+            "events": self.events_processed,
+            "wall_s": round(wall_s, 4),
+            "vehicles": [
+                {"id": c.spec.id, "name": c.spec.name, "distance_m": round(c.vehicle.distance_m, 2),
+                 "stop": c.stop_reason, "stopped_at_s": round(c.stopped_at, 3), "goals": list(c.goals)}
+                for c in sorted(self.crafts.values(), key=lambda c: c.spec.id)
+            ],
+        }
+
+
+def simulate(scenario: Scenario, log: EventLog = NULL_LOG, pos_interval_s: float = 1.0) -> dict:
+    """Run one mission and return its summary (the ``delphis simulate --json`` object)."""
+    return Simulation(scenario, log=log, pos_interval_s=pos_interval_s).run()

@@ -1,0 +1,66 @@
+"""Goal selection, Figure 5.7, as a pure function."""
+
+from delphis.agent.selection import VehicleState, select_goal
+from delphis.board import Board, Provenance, Status
+from delphis.plan.model import Goal, Investigate, Plan, Target, Waypoint
+
+
+def wp(name, x, y):
+    return Goal(name, operation=Waypoint(x, y))
+
+
+def lawnmower(locks=True):
+    legs = []
+    for k in range(3):
+        a, b = (0, 40) if k % 2 == 0 else (40, 0)
+        legs.append(Goal(f"Leg {k}", [wp(f"W{2 * k}", 10 * k, a), wp(f"W{2 * k + 1}", 10 * k, b)],
+                         execution_lock=locks, completion_lock=locks))
+    search = Goal("Search", legs, priority=1, payloads=frozenset({"sidescan"}))
+    targets = Goal("Targets", priority=10, target_template="Target")
+    template = Goal("Target", operation=Investigate(0, 0, duration_s=10), payloads=frozenset({"camera"}))
+    return Plan(Goal("Mission", [search, targets]), templates={"Target": template})
+
+
+BOTH = frozenset({"sidescan", "camera"})
+
+
+def test_closest_available_goal_is_chosen():
+    board = Board(lawnmower())
+    assert select_goal(board, VehicleState(1, 9, 41, payloads=BOTH)) == "W2"
+    assert select_goal(board, VehicleState(1, 0, -5, payloads=BOTH)) == "W0"
+
+
+def test_goals_in_progress_elsewhere_and_their_locks_are_skipped():
+    board = Board(lawnmower())
+    board.set_current(2, "W0")
+    # W1 is in Leg 0, execution-locked by vehicle 2, so the closest free goal is in Leg 1.
+    assert select_goal(board, VehicleState(1, 0, 39, payloads=BOTH)) == "W2"
+
+
+def test_without_locks_only_the_goal_itself_is_skipped():
+    board = Board(lawnmower(locks=False))
+    board.set_current(2, "W0")
+    assert select_goal(board, VehicleState(1, 0, 39, payloads=BOTH)) == "W1"
+
+
+def test_payloads_the_vehicle_lacks_exclude_goals():
+    board = Board(lawnmower())
+    assert select_goal(board, VehicleState(1, 0, 0, payloads=frozenset({"camera"}))) is None
+
+
+def test_highest_priority_wins_over_distance():
+    board = Board(lawnmower())
+    board.learn_target(Target(3, 1, 30, 30), 3.0)
+    assert select_goal(board, VehicleState(1, 0, 0, payloads=BOTH)) == "Target 3.1"
+    # ... unless the vehicle cannot do it.
+    assert select_goal(board, VehicleState(1, 0, 0, payloads=frozenset({"sidescan"}))) == "W0"
+
+
+def test_completion_lock_commits_the_vehicle_to_its_super_goal():
+    board = Board(lawnmower())
+    board.post_done("W0", Status(Provenance.OBSERVED, 1.0, 1))
+    me = VehicleState(1, 0, 0, payloads=BOTH, committed=("Leg 0",))
+    assert select_goal(board, me) == "W1"
+    free = VehicleState(1, 0, 0, payloads=BOTH)
+    # An uncommitted vehicle at the same place would take the closer W3 (10, 0) instead.
+    assert select_goal(board, free) == "W3"
