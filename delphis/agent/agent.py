@@ -61,6 +61,8 @@ class Agent:
         self._hold_timer = None
         self._holding_since: float | None = None
         self._target_seq = 0
+        self._idle_key = None
+        self._history_cache = None
         self._beacon_timer = None
         self._tick_timer = None
         self.running = False
@@ -148,9 +150,13 @@ class Agent:
                 self._journal({"kind": "target", "auv": target.auv, "seq": target.seq,
                                "x": target.x, "y": target.y, "z": target.z})
         completed = set()
+        board = self.board
         for raw in report.completed:
+            if raw in board.done:
+                completed.add(raw)
+                continue
             try:
-                completed.add(self.board.resolve(raw))
+                completed.add(board.resolve(raw))
             except BoardError:
                 continue  # a goal this plan cannot know yet (e.g. a target in a later page)
         current = None
@@ -166,9 +172,11 @@ class Agent:
                 for removed in self.board.refute_prediction(goal):
                     self._emit("rollback", goal=removed, reason=f"AUV {report.auv} reported otherwise")
         status = Status(Provenance.REPORTED, now, report.auv)
-        for goal in sorted(completed, key=self.plan.goal_id):
-            was = self.board.done.get(goal)
-            self.board.post_done(goal, status)
+        fresh = [g for g in completed if (was := board.done.get(g)) is None
+                 or was.provenance is Provenance.PREDICTED]
+        for goal in sorted(fresh, key=self.plan.goal_id):
+            was = board.done.get(goal)
+            board.post_done(goal, status)
             if was is None:
                 self._emit("complete", goal=goal, provenance="reported", by=report.auv)
                 self._journal({"kind": "done", "goal": goal, "by": report.auv})
@@ -179,18 +187,25 @@ class Agent:
 
     # -- beacon and tick -----------------------------------------------------------
 
+    def _history(self) -> tuple[tuple[str, ...], tuple[Target, ...]]:
+        """Completed goals and known targets for the beacon, rebuilt only when the board changed."""
+        if self._history_cache is None or self._history_cache[0] != self.board.version:
+            targets = []
+            for (auv, seq), name in sorted(self.board.target_alias.items()):
+                t = self.board.targets[name]
+                targets.append(Target(auv, seq, t.x, t.y, t.z))
+            self._history_cache = (self.board.version, tuple(self.board.completed()), tuple(targets))
+        return self._history_cache[1], self._history_cache[2]
+
     def status_report(self) -> StatusReport:
-        targets = []
-        for (auv, seq), name in sorted(self.board.target_alias.items()):
-            t = self.board.targets[name]
-            targets.append(Target(auv, seq, t.x, t.y, t.z))
+        completed, targets = self._history()
         elapsed = 0.0 if self.started_at is None else self.clock.now() - self.started_at
         avg = self.odometer / elapsed if elapsed > 0 else self.config.speed_mps
         return StatusReport(
             auv=self.auv, vehicle_type=self.config.vehicle_type, t=self.clock.now(),
             x=self.x, y=self.y, z=self.z, speed_mps=max(avg, 0.0) if elapsed > 30 else self.config.speed_mps,
             current_goal=self.goal, in_lock=self.in_lock(),
-            completed=tuple(self.board.completed()), targets=tuple(targets),
+            completed=completed, targets=targets,
             battery_fraction=self.battery, payloads=tuple(sorted(self.payloads)))
 
     def _beacon(self) -> None:
@@ -231,8 +246,12 @@ class Agent:
             return
         if not self.has_fix:
             return
+        key = (self.board.version, self._live_commitments())
+        if self.state == HOLDING and key == self._idle_key and not self.board.time_dependent:
+            return  # nothing a decision depends on has changed since we last found nothing to do
         goal = select_goal(self.board, self.vehicle_state())
         if goal is None:
+            self._idle_key = key
             if self.state != HOLDING:
                 self.state = HOLDING
                 self._holding_since = self.clock.now()

@@ -29,6 +29,7 @@ def conflict_rank(started: bool, x: float, y: float, goal_location, auv: int) ->
 class MissionMonitor:
     def __init__(self, agent: "Agent"):
         self.agent = agent
+        self._checked = None
 
     def check_better_goal(self) -> None:
         agent = self.agent
@@ -36,6 +37,12 @@ class MissionMonitor:
         if goal is None:
             return
         board = agent.board
+        # Whether a better goal exists depends on the board, not on where we are
+        # (priority decides, not distance), so an unchanged board needs no second look.
+        key = (board.version, goal)
+        if key == self._checked and not board.time_dependent:
+            return
+        self._checked = key
         if board.is_complete(goal):
             agent.abort("completed by another vehicle")
         elif not board.is_ready(goal):

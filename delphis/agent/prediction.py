@@ -55,6 +55,7 @@ class AuvMonitor:
         factor = agent.config.prediction_speed_factor
         speed = max(rec.speed_mps, 0.05) * factor
         from_x, from_y = rec.pred_x, rec.pred_y
+        logging = agent.log.enabled
         for _ in range(MAX_STEPS_PER_TICK):
             goal = rec.pred_goal
             if goal is not None and (goal not in plan or board.is_complete(goal) or not board.is_ready(goal)):
@@ -69,8 +70,9 @@ class AuvMonitor:
                 if goal is None:
                     rec.pred_t = now
                     return
-                agent._emit("predict", peer=rec.auv, goal=None, next=goal, x=rec.pred_x, y=rec.pred_y,
-                            from_x=from_x, from_y=from_y)
+                if logging:
+                    agent._emit("predict", peer=rec.auv, goal=None, next=goal, x=rec.pred_x, y=rec.pred_y,
+                                from_x=from_x, from_y=from_y)
             if rec.pred_leg is None or rec.pred_leg[0] != goal:
                 op = plan[goal].operation
                 loc = plan.location(goal)
@@ -84,7 +86,8 @@ class AuvMonitor:
                     rec.pred_x = x0 + (loc[0] - x0) * frac
                     rec.pred_y = y0 + (loc[1] - y0) * frac
                 rec.pred_t = now
-                agent._emit("estimate", peer=rec.auv, goal=goal, x=rec.pred_x, y=rec.pred_y)
+                if logging:
+                    agent._emit("estimate", peer=rec.auv, goal=goal, x=rec.pred_x, y=rec.pred_y)
                 return
             arrive = t0 + travel + dwell
             if loc is not None:
@@ -92,9 +95,10 @@ class AuvMonitor:
             rec.pred_t = arrive
             rec.pred_leg = None
             board.post_done(goal, Status(Provenance.PREDICTED, arrive, rec.auv))
-            agent._emit("predict", peer=rec.auv, goal=goal, next=None, x=rec.pred_x, y=rec.pred_y,
-                        from_x=from_x, from_y=from_y)
-            agent._emit("complete", goal=goal, provenance="predicted", by=rec.auv)
+            if logging:
+                agent._emit("predict", peer=rec.auv, goal=goal, next=None, x=rec.pred_x, y=rec.pred_y,
+                            from_x=from_x, from_y=from_y)
+                agent._emit("complete", goal=goal, provenance="predicted", by=rec.auv)
             rec.pred_committed = tuple(c for c in plan.completion_locks(goal) if not board.is_complete(c))
             rec.pred_goal = None
             board.set_current(rec.auv, None)

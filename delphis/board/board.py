@@ -44,13 +44,33 @@ class Provenance(enum.IntEnum):
         return self.name.lower()
 
 
-@dataclass(frozen=True, order=True)
+@dataclass(frozen=True)
 class Status:
-    """A completion fact: how it is known, about/from which vehicle, and when."""
+    """A completion fact: how it is known, about/from which vehicle, and when.
+
+    Facts are totally ordered (provenance, then time, then vehicle, this
+    vehicle's own ``auv=None`` first) so that keeping the least of two facts
+    about a goal gives the same board whatever order reports arrive in.
+    """
 
     provenance: Provenance
     t: float
     auv: int | None = None
+
+    def _key(self) -> tuple:
+        return (self.provenance, self.t, -1 if self.auv is None else self.auv)
+
+    def __lt__(self, other: "Status") -> bool:
+        return self._key() < other._key()
+
+    def __le__(self, other: "Status") -> bool:
+        return self._key() <= other._key()
+
+    def __gt__(self, other: "Status") -> bool:
+        return self._key() > other._key()
+
+    def __ge__(self, other: "Status") -> bool:
+        return self._key() >= other._key()
 
     def describe(self) -> str:
         if self.provenance is Provenance.OBSERVED:
@@ -83,19 +103,28 @@ class Board:
         self._cond_rev: dict[str, set[str]] = {}
         self._dep_rev: dict[str, set[str]] = {}
         self._msg_rev: dict[str, set[str]] = {}
+        self._dep_msg_rev: dict[str, set[str]] = {}
         self.ready_leaves: set[str] = set()
+        # Bumped on every change a decision could depend on, so callers can skip re-deciding.
+        self.version = 0
+        self._constrained = False
         self._build()
 
     # -- construction --------------------------------------------------------
 
     def _index_goal(self, goal: Goal) -> None:
+        if goal.constraints:
+            self._constrained = True
         for ref in expr_refs(goal.effective_condition()):
             if ref != THIS:
                 self._cond_rev.setdefault(ref, set()).add(goal.name)
         for ref in expr_refs(goal.dependency):
-            self._dep_rev.setdefault(ref, set()).add(goal.name)
+            # A dependency on "this" changes when the goal's own completion does.
+            self._dep_rev.setdefault(goal.name if ref == THIS else ref, set()).add(goal.name)
         for m in expr_messages(goal.effective_condition()):
             self._msg_rev.setdefault(m, set()).add(goal.name)
+        for m in expr_messages(goal.dependency):
+            self._dep_msg_rev.setdefault(m, set()).add(goal.name)
 
     def _build(self) -> None:
         goals = list(self.plan.goals())
@@ -154,11 +183,15 @@ class Board:
                 work.extend(self._cond_rev.get(name, ()))
         return changed
 
-    def _refresh(self, seeds) -> tuple[set[str], set[str]]:
-        """Propagate a change at ``seeds``; return (completion changed, dependency changed)."""
+    def _refresh(self, seeds, dep_seeds=()) -> tuple[set[str], set[str]]:
+        """Propagate a change at ``seeds``; return (completion changed, dependency changed).
+
+        ``dep_seeds`` are goals whose dependency must be re-evaluated even if no
+        completion changed (their dependency waits on a message just received).
+        """
         changed_c = self._settle_complete(seeds)
         changed_d: set[str] = set()
-        dep_seeds = set()
+        dep_seeds = set(dep_seeds)
         for name in changed_c:
             dep_seeds.update(self._dep_rev.get(name, ()))
         for name in dep_seeds:
@@ -193,7 +226,8 @@ class Board:
                 self.done[name] = status  # better provenance, same state
             return False
         self.done[name] = status
-        changed_c, changed_d = self._refresh([name])
+        self.version += 1
+        changed_c, changed_d = self._refresh([name], [name])
         return bool(changed_c or changed_d)
 
     def post_message(self, message: str) -> bool:
@@ -201,8 +235,9 @@ class Board:
         if message in self.messages:
             return False
         self.messages.add(message)
+        self.version += 1
         seeds = self._msg_rev.get(message, ())
-        changed_c, changed_d = self._refresh(seeds)
+        changed_c, changed_d = self._refresh(seeds, self._dep_msg_rev.get(message, ()))
         return bool(changed_c or changed_d)
 
     def retract(self, name: str) -> list[str]:
@@ -219,8 +254,9 @@ class Board:
             if n not in self.done:
                 continue
             del self.done[n]
+            self.version += 1
             removed.append(n)
-            _, changed_d = self._refresh([n])
+            _, changed_d = self._refresh([n], [n])
             for d in sorted(changed_d, key=self.plan.goal_id):
                 if self._depmet[d]:
                     continue
@@ -259,6 +295,7 @@ class Board:
                 self.target_alias[key] = name
                 return name, False
         goal = self.plan.insert_target(target)
+        self.version += 1
         self.target_alias[key] = goal.name
         self.targets[goal.name] = target
         self._index_goal(goal)
@@ -286,8 +323,11 @@ class Board:
     # -- current execution ---------------------------------------------------
 
     def set_current(self, auv: int, name: str | None) -> None:
+        if self.current.get(auv) == name:
+            return
+        self.version += 1
         if name is None:
-            self.current.pop(auv, None)
+            del self.current[auv]
         else:
             self.current[auv] = name
 
@@ -307,13 +347,18 @@ class Board:
             return COMPLETE
         return READY if self._open[name] else LOCKED
 
+    @property
+    def time_dependent(self) -> bool:
+        """True when some goal has constraints, so availability can change with time alone."""
+        return self._constrained
+
     def mission_complete(self) -> bool:
         return self._complete[self.plan.root.name]
 
     def available(self, facts: WorldFacts | None = None) -> list[str]:
         """Ready leaf goals whose constraints (and their ancestors') hold, in plan order."""
         names = sorted(self.ready_leaves, key=self.plan.goal_id)
-        if facts is None:
+        if facts is None or not self._constrained:
             return names
         return [n for n in names if self.constraints_hold(n, facts)]
 

@@ -17,6 +17,7 @@ driven through the same ports as :class:`delphis.agent.agent.Agent`.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import lru_cache
 from importlib.metadata import entry_points
 from typing import Callable, Protocol
 
@@ -91,14 +92,26 @@ def _baselines() -> dict[str, Callable[[], object]]:
     return dict(getattr(baselines, "SYSTEMS", {}))
 
 
+@lru_cache(maxsize=1)
+def _entry_points() -> tuple:
+    return tuple(sorted(entry_points(group="delphis.systems"), key=lambda e: e.name))
+
+
 def registry() -> dict[str, Callable[[], object]]:
-    """Every system name known: built in, baselines, then entry points (which may not shadow)."""
+    """Every system name known: built in, baselines, then entry points (which may not shadow).
+
+    Installed entry points are read once per process (``refresh_registry`` re-reads them).
+    """
     known = dict(BUILTIN)
     known.update(_baselines())
-    for ep in sorted(entry_points(group="delphis.systems"), key=lambda e: e.name):
+    for ep in _entry_points():
         if ep.name not in known:
             known[ep.name] = ep.load
     return known
+
+
+def refresh_registry() -> None:
+    _entry_points.cache_clear()
 
 
 def get_system(name: str):

@@ -392,11 +392,13 @@ class Plan:
         self._parent: dict[str, str | None] = {}
         self._ids: dict[str, int] = {}
         self._order: list[str] = []
+        self._cache: dict[str, tuple] = {}
         self._reindex()
 
     # -- structure ---------------------------------------------------------
 
     def _reindex(self) -> None:
+        self._cache.clear()
         self._index.clear()
         self._parent.clear()
         self._order.clear()
@@ -445,51 +447,67 @@ class Plan:
         p = self._parent[name]
         return None if p is None else self._index[p]
 
-    def ancestors(self, name: str) -> Iterator[Goal]:
+    def ancestors(self, name: str) -> tuple[Goal, ...]:
         """Parent, grandparent, ... up to the root."""
-        p = self._parent[name]
-        while p is not None:
-            yield self._index[p]
-            p = self._parent[p]
+        return self._facts(name)[0]
 
     def is_within(self, name: str, ancestor: str) -> bool:
-        return name == ancestor or any(a.name == ancestor for a in self.ancestors(name))
+        return name == ancestor or ancestor in self._facts(name)[6]
 
     def goal_id(self, name: str) -> int:
         return self._ids[name]
 
     def depth(self, name: str) -> int:
-        return sum(1 for _ in self.ancestors(name))
+        return len(self._facts(name)[0])
 
-    # -- derived per-goal facts (cheap, used on the hot path) -----------------
+    # -- derived per-goal facts, memoised: selection asks for them constantly -----
+
+    def _facts(self, name: str) -> tuple:
+        facts = self._cache.get(name)
+        if facts is None:
+            goal = self._index[name]
+            chain = []
+            p = self._parent[name]
+            while p is not None:
+                chain.append(self._index[p])
+                p = self._parent[p]
+            priority = goal.priority
+            if priority is None:
+                priority = next((a.priority for a in chain if a.priority is not None), DEFAULT_PRIORITY)
+            need = set(goal.payloads)
+            for a in chain:
+                need |= a.payloads
+            op = goal.operation
+            facts = (
+                tuple(chain),
+                priority,
+                frozenset(need),
+                tuple(a.name for a in chain if a.execution_lock),
+                tuple(a.name for a in chain if a.completion_lock),
+                None if op is None else op.position,
+                frozenset(a.name for a in chain),
+            )
+            self._cache[name] = facts
+        return facts
 
     def priority_of(self, name: str) -> int:
-        goal = self._index[name]
-        if goal.priority is not None:
-            return goal.priority
-        for a in self.ancestors(name):
-            if a.priority is not None:
-                return a.priority
-        return DEFAULT_PRIORITY
+        """The goal's priority, or the nearest ancestor's that sets one."""
+        return self._facts(name)[1]
 
     def payloads_needed(self, name: str) -> frozenset[str]:
         """Payloads the goal and all its ancestors require."""
-        need = set(self._index[name].payloads)
-        for a in self.ancestors(name):
-            need |= a.payloads
-        return frozenset(need)
+        return self._facts(name)[2]
 
     def execution_locks(self, name: str) -> tuple[str, ...]:
         """Execution-locked ancestors of a goal, innermost first."""
-        return tuple(a.name for a in self.ancestors(name) if a.execution_lock)
+        return self._facts(name)[3]
 
     def completion_locks(self, name: str) -> tuple[str, ...]:
-        return tuple(a.name for a in self.ancestors(name) if a.completion_lock)
+        return self._facts(name)[4]
 
     def location(self, name: str) -> tuple[float, float, float] | None:
         """Where executing the goal takes a vehicle, if anywhere in particular."""
-        op = self._index[name].operation
-        return None if op is None else op.position
+        return self._facts(name)[5]
 
     def combined_operations(self, name: str) -> list[Operation]:
         """The leaf's operation followed by those of its ancestors that combine with it (5.3.3)."""
@@ -549,10 +567,10 @@ class Plan:
 def instantiate_template(template: Goal, name: str, target: Target) -> Goal:
     """Copy a template goal, naming it ``name`` and placing its operation at the target."""
     op = template.operation
-    if isinstance(op, (Investigate, Waypoint)):
-        op = replace(op, x=target.x, y=target.y, z=target.z)
-    elif isinstance(op, Hold):
-        op = replace(op, x=target.x, y=target.y, z=target.z)
+    if isinstance(op, (Investigate, Waypoint, Hold)):
+        # The coordinate now comes from the target, not from any constant the template named.
+        refs = tuple(r for r in op.refs if r[0] not in ("x", "y", "z"))
+        op = replace(op, x=target.x, y=target.y, z=target.z, refs=refs)
     elif op is None:
         op = Investigate(target.x, target.y, target.z)
     return Goal(

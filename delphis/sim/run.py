@@ -17,7 +17,7 @@ from any agent's beliefs (thesis 6.5.2; counting rules in docs/metrics.md):
 
 from __future__ import annotations
 
-import copy
+import pickle
 import math
 import random
 import time
@@ -84,12 +84,14 @@ class Simulation:
         self.mission.check_fleet(fleet)
         self.codec = self.mission.codec(scenario.codec, fleet)
         self.crafts: dict[int, _Craft] = {}
+        # Every controller mutates its own plan (targets are inserted); unpickling is a fast deep copy.
+        blob = pickle.dumps(self.mission.plan, protocol=pickle.HIGHEST_PROTOCOL)
         for spec in fleet:
             params = VehicleParams(speed_mps=spec.speed_mps, max_turn_rate_dps=spec.turn_rate_dps,
                                    max_accel_mps2=spec.accel_mps2, endurance_s=spec.endurance_s)
             vehicle = SimVehicle(*spec.start, params=params)
             craft = _Craft(spec, vehicle)
-            ctx = ControllerContext(spec=spec, fleet=fleet, plan=copy.deepcopy(self.mission.plan),
+            ctx = ControllerContext(spec=spec, fleet=fleet, plan=pickle.loads(blob),
                                     clock=self.kernel, vehicle=vehicle, acoustic=_Acoustic(self, spec.id),
                                     log=log, on_finish=self._on_finish)
             craft.controller = self.system.controller(ctx)
@@ -100,6 +102,7 @@ class Simulation:
         self.frames_delivered = 0
         self._blackouts_logged = 0
         self._next_pos = 0.0
+        self._running = len(self.crafts)
         self.first_start = min(s.start_delay_s for s in fleet)
 
     # -- the world's side of the ports ------------------------------------------
@@ -179,6 +182,7 @@ class Simulation:
         self._blackouts_logged = len(spans)
 
     def _stop(self, craft: _Craft, reason: str) -> None:
+        self._running -= 1
         craft.stopped_at = self.kernel.now()
         craft.stop_reason = reason
         if reason != "accomplished":
@@ -187,7 +191,7 @@ class Simulation:
                 self.log.emit(craft.stopped_at, craft.spec.id, reason)
 
     def _done(self) -> bool:
-        return all(c.stopped_at is not None for c in self.crafts.values())
+        return self._running == 0
 
     # -- running ----------------------------------------------------------------
 
