@@ -77,8 +77,13 @@ class Agent:
         """Start broadcasting and deciding (5.5.1: the beacon starts before execution)."""
         self.running = True
         self.started_at = self.clock.now()
-        self._beacon()
-        self._tick()
+        # The beacon starts first (deferred by zero seconds so that vehicles starting together
+        # all exist before it goes out); the first decision waits one listening period (5.5.1).
+        listen = self.config.listen_s
+        if listen is None:
+            listen = self.config.broadcast_interval_s
+        self._beacon_timer = self.clock.call_later(0.0, self._beacon)
+        self._tick_timer = self.clock.call_later(listen, self._tick)
 
     def stop(self) -> None:
         self.running = False

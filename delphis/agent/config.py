@@ -20,6 +20,9 @@ class AgentConfig:
     payloads: tuple[str, ...] = ("sidescan", "camera")
     broadcast_interval_s: float = 3.0
     tick_s: float = 1.0
+    # Listen this long after starting before the first decision, so that peers' beacons
+    # (and, for a late joiner, the mission so far) are known first. None: one beacon interval.
+    listen_s: float | None = None
     # AUV monitor (5.5.5): predict peers silent for longer than this.
     prediction: bool = True
     silence_threshold_s: float = 10.0

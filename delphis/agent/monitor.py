@@ -67,7 +67,7 @@ class MissionMonitor:
             return
         mine = conflict_rank(agent.in_lock(), agent.x, agent.y, plan.location(goal), agent.auv)
         theirs = conflict_rank(report.in_lock, report.x, report.y, plan.location(peer_goal), report.auv)
-        over = goal if goal == peer_goal else shared[0]
+        over = shared[0] if shared else goal
         if mine < theirs:
             agent._emit("conflict", goal=over, peer=report.auv, decision="keep")
             return

@@ -1,0 +1,225 @@
+"""Behaviour tests: the situations of thesis section 8.2 and the execution-lock conflicts.
+
+Each test builds a small mission, runs it in the simulator with a scripted
+outage, and asserts on the event log what the vehicles did and why.
+"""
+
+from dataclasses import replace
+
+import pytest
+
+from delphis.agent.events import EventLog
+from delphis.comms.channels import Channel
+from delphis.plan.model import Goal, Plan, Waypoint
+from delphis.sim.mission import Mission
+from delphis.sim.run import Simulation
+from delphis.sim.scenario import Scenario, VehicleSpec, scenario_from_options
+
+
+class OutageChannel(Channel):
+    """Everything gets through except during the given (start, end) windows, when nothing does."""
+
+    model = "outage"
+
+    def __init__(self, outages):
+        self.outages = list(outages)
+
+    def is_up(self, t):
+        return not any(a <= t < b for a, b in self.outages)
+
+    def blackouts_until(self, t):
+        return [(a, b) for a, b in self.outages if a <= t]
+
+
+def line_plan(points: dict[str, tuple[float, float]]) -> Plan:
+    goals = [Goal(name, operation=Waypoint(x, y, tolerance_m=1.0)) for name, (x, y) in points.items()]
+    return Plan(Goal("Mission", goals))
+
+
+def vehicle(auv, x, y, **kw):
+    return VehicleSpec(id=auv, name=f"AUV {auv}", start=(x, y, 0.0), **kw)
+
+
+def run(plan_or_mission, vehicles, outages=(), system="delphis", seed=1, time_limit=2000):
+    if isinstance(plan_or_mission, Plan):
+        mission = Mission("test", plan_or_mission, targets=[], detection_radius_m=5.0)
+    else:
+        mission = plan_or_mission
+    scenario = Scenario(seed=seed, time_limit_s=time_limit, system=system, vehicles=list(vehicles))
+    log = EventLog(keep=True)
+    sim = Simulation(scenario, mission=mission, log=log)
+    sim.channel = OutageChannel(outages)
+    summary = sim.run()
+    return summary, log
+
+
+def first(log, event, **match):
+    for e in log.events:
+        if e["event"] == event and all(e.get(k) == v for k, v in match.items()):
+            return e
+    return None
+
+
+def executes(log, auv):
+    return [e["goal"] for e in log.events if e["event"] == "execute" and e["auv"] == auv]
+
+
+# -- Figure 8.3: correct prediction during a blackout ------------------------------------------
+
+FIG_8_3 = {"A": (10.0, 0.0), "B": (30.0, 0.0), "C": (20.0, 0.0), "D": (-5.0, 0.0)}
+
+
+def test_prediction_during_blackout_steers_the_choice_figure_8_3():
+    # Blue (1) heads for A, red (2) for B; then the channel fails. Blue predicts that red
+    # finished B and took C (the closest to red), so after A blue takes D although C is closer.
+    summary, log = run(line_plan(FIG_8_3), [vehicle(1, 4, 0), vehicle(2, 33, 0)], outages=[(1.0, 120.0)])
+    assert executes(log, 1)[:2] == ["A", "D"]
+    assert executes(log, 2)[:2] == ["B", "C"]
+    predicted_next = first(log, "predict", auv=1, peer=2, next="C")
+    predicted_done = first(log, "predict", auv=1, peer=2, goal="B")
+    assert predicted_done is not None and predicted_next is not None
+    blue_choice = first(log, "execute", auv=1, goal="D")
+    assert predicted_next["t"] < blue_choice["t"]  # the prediction came first and shaped the choice
+    # When communication returns the prediction is confirmed, not rolled back.
+    assert first(log, "rollback") is None
+    assert summary["completed"] and summary["goals_redundant"] == 0 and summary["goals_missed"] == 0
+
+
+def test_without_prediction_the_same_blackout_causes_a_redundant_goal():
+    summary, log = run(line_plan(FIG_8_3), [vehicle(1, 4, 0), vehicle(2, 33, 0)], outages=[(1.0, 120.0)],
+                       system="unoptimised")
+    assert executes(log, 1)[:2] == ["A", "C"]
+    assert first(log, "predict") is None
+    assert summary["goals_redundant"] >= 1
+
+
+def test_a_false_prediction_rolls_back_when_the_real_report_arrives():
+    # prediction-failure predicts twice as fast as reality: the predicted completion of red's
+    # goal comes too early; red's next real report still shows it on that goal, so it rolls back.
+    plan = line_plan({"A": (0.0, 60.0), "B": (40.0, 60.0)})
+    _, log = run(plan, [vehicle(1, 0, 0), vehicle(2, 40, 0)], outages=[(1.0, 70.0)],
+                 system="prediction-failure")
+    wrong = first(log, "predict", auv=1, peer=2, goal="B")
+    assert wrong is not None
+    real_finish = first(log, "finish", auv=2, goal="B")
+    assert wrong["t"] < real_finish["t"]
+    rollback = first(log, "rollback", auv=1, goal="B")
+    assert rollback is not None and wrong["t"] < rollback["t"] < real_finish["t"]
+
+
+# -- Figure 8.4: two vehicles on one goal ------------------------------------------------------
+
+def test_two_vehicles_on_one_goal_the_farther_breaks_off_figure_8_4():
+    plan = line_plan({"G1": (0.0, 20.0), "G2": (20.0, 40.0)})
+    summary, log = run(plan, [vehicle(1, 0, 0), vehicle(2, 4, 0)], outages=[(0.0, 14.0)])
+    assert executes(log, 1)[0] == "G1" and executes(log, 2)[0] == "G1"  # chosen blind
+    keep = first(log, "conflict", auv=1, peer=2, goal="G1")
+    yielded = first(log, "conflict", auv=2, peer=1, goal="G1")
+    assert keep["decision"] == "keep" and yielded["decision"] == "yield"  # both sides agree
+    abort = first(log, "abort", auv=2, goal="G1")
+    assert abort is not None and "conflict" in abort["reason"]
+    assert executes(log, 2)[1] == "G2"
+    assert first(log, "abort", auv=1) is None
+    assert summary["goals_redundant"] == 0 and summary["goals_missed"] == 0
+
+
+# -- Execution locks -------------------------------------------------------------------------
+
+def locked_legs() -> Plan:
+    legs = [
+        Goal("Leg 0", [Goal("W0", operation=Waypoint(0, 0, tolerance_m=1.0)),
+                       Goal("W1", operation=Waypoint(0, 40, tolerance_m=1.0))],
+             execution_lock=True, completion_lock=True),
+        Goal("Leg 1", [Goal("W2", operation=Waypoint(30, 40, tolerance_m=1.0)),
+                       Goal("W3", operation=Waypoint(30, 0, tolerance_m=1.0))],
+             execution_lock=True, completion_lock=True),
+    ]
+    return Plan(Goal("Mission", legs))
+
+
+def test_a_vehicle_already_inside_an_execution_lock_keeps_it():
+    # Blind at first: 1 starts Leg 0 at W0 and is inside the lock when the channel returns;
+    # 2 went for W1 (its nearest) in the same lock and is closer to its goal, but must break off.
+    summary, log = run(locked_legs(), [vehicle(1, 0, -2), vehicle(2, 0, 47)], outages=[(0.0, 11.0)])
+    assert executes(log, 1)[:2] == ["W0", "W1"]
+    assert executes(log, 2)[0] == "W1"
+    assert first(log, "conflict", auv=1, peer=2, goal="Leg 0")["decision"] == "keep"
+    assert first(log, "conflict", auv=2, peer=1, goal="Leg 0")["decision"] == "yield"
+    assert executes(log, 2)[1] in ("W2", "W3")
+    assert summary["goals_redundant"] == 0 and summary["goals_missed"] == 0 and summary["completed"]
+
+
+def test_with_communication_no_vehicle_enters_a_lock_another_holds():
+    # Vehicle 2 starts just after 1's second beacon has told it that 1 is inside Leg 0: although W1 is its
+    # closest goal, the execution lock keeps it out.
+    summary, log = run(locked_legs(), [vehicle(1, 0, -2), vehicle(2, 0, 47, start_delay_s=3.5)])
+    assert executes(log, 1) == ["W0", "W1"]
+    assert set(executes(log, 2)) == {"W2", "W3"}
+    assert first(log, "conflict") is None
+
+
+# -- Figure 8.5: a higher priority target interrupts a transit -----------------------------------
+
+def mcm_mission(targets):
+    from delphis.sim.mission import build_mission
+
+    scenario = scenario_from_options(vignette="mcm", auvs=1, comms=1.0)
+    scenario = replace(scenario, targets=[tuple(t) for t in targets])
+    scenario = replace(scenario, mission=replace(scenario.mission, legs=2))
+    return build_mission(scenario)
+
+
+def test_a_target_found_in_transit_interrupts_it_figure_8_5():
+    # Between Leg 0 (ends at 0,40) and Leg 1 (starts at 10,40) the vehicle is in transit, not
+    # inside a lock: a target seen there is high priority and takes over.
+    mission = mcm_mission([(6.0, 43.0, 0.0)])
+    summary, log = run(mission, [vehicle(1, 0, -10)])
+    abort = first(log, "abort", auv=1, goal="Waypoint 2")
+    assert abort is not None and abort["reason"].startswith("better goal Target 1.")
+    detect = first(log, "detect", auv=1)
+    assert detect["t"] == abort["t"]
+    assert executes(log, 1).index(detect["goal"]) == executes(log, 1).index("Waypoint 2") + 1
+    assert summary["goals_missed"] == 0 and summary["targets_investigated"] == 1
+
+
+def test_a_target_found_inside_a_locked_leg_waits_for_the_leg():
+    mission = mcm_mission([(2.0, 20.0, 0.0)])
+    summary, log = run(mission, [vehicle(1, 0, -10)])
+    detect = first(log, "detect", auv=1)
+    assert detect is not None
+    assert first(log, "abort") is None
+    order = executes(log, 1)
+    assert order.index(detect["goal"]) == order.index("Waypoint 1") + 1
+    assert summary["goals_missed"] == 0
+
+
+# -- A late joiner converges from one report ---------------------------------------------------
+
+def test_a_late_joining_vehicle_is_brought_up_to_date_by_one_report():
+    scenario = scenario_from_options(vignette="mcm", auvs=3, comms=1.0, seed=4)
+    late = replace(scenario.vehicles[2], start_delay_s=150.0)
+    scenario = replace(scenario, vehicles=[scenario.vehicles[0], scenario.vehicles[1], late])
+    log = EventLog(keep=True)
+    summary = Simulation(scenario, log=log).run()
+    first_rx = first(log, "receive", auv=3)
+    assert first_rx is not None and first_rx["t"] >= 150.0
+    sender = first_rx["from"]
+    known_by_sender = {e["goal"] for e in log.events
+                       if e["event"] == "complete" and e["auv"] == sender and e["t"] < first_rx["t"] - 0.01}
+    assert len(known_by_sender) >= 3  # the others had done real work before 3 joined
+    learned = {e["goal"] for e in log.events
+               if e["event"] == "complete" and e["auv"] == 3 and e["t"] == first_rx["t"]}
+    assert known_by_sender - {e for e in known_by_sender if e.startswith("Target") and "." in e} <= learned
+    targets_seen = {e["goal"] for e in log.events if e["event"] == "target" and e["auv"] == 3
+                    and e["t"] == first_rx["t"]}
+    assert len(targets_seen) == len({e["goal"] for e in log.events
+                                     if e["event"] in ("detect", "target") and e["auv"] == sender
+                                     and e["t"] < first_rx["t"] - 0.01})
+    assert summary["completed"] and summary["goals_missed"] == 0
+
+
+@pytest.mark.parametrize("system", ["delphis", "unoptimised", "prediction-failure"])
+def test_variants_are_configuration_of_one_agent(system):
+    summary, log = run(line_plan(FIG_8_3), [vehicle(1, 4, 0), vehicle(2, 33, 0)], system=system)
+    assert summary["completed"]
+    assert summary["system"] == system

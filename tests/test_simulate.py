@@ -1,0 +1,91 @@
+"""The simulator end to end: acceptance with perfect communication, determinism, the CLI."""
+
+import io
+import json
+import subprocess
+import sys
+
+import pytest
+
+from delphis.agent.events import EventLog
+from delphis.cli import main
+from delphis.sim.run import simulate
+from delphis.sim.scenario import scenario_from_options
+
+
+@pytest.mark.parametrize("vignette", ["mcm", "pipeline"])
+def test_perfect_communication_completes_with_nothing_missed_or_redundant(vignette):
+    times = []
+    for n in (1, 2, 3, 4):
+        s = simulate(scenario_from_options(vignette=vignette, auvs=n, comms=1.0, seed=11))
+        assert s["completed"], (vignette, n)
+        assert s["goals_missed"] == 0 and s["goals_redundant"] == 0, (vignette, n, s)
+        assert s["targets_found"] == s["targets_total"] == s["targets_investigated"]
+        times.append(s["mission_time_s"])
+    # Adding vehicles never makes the mission slower, and four are much faster than one.
+    assert all(b <= a for a, b in zip(times, times[1:])), times
+    assert times[3] < 0.6 * times[0], times
+
+
+def _events(seed, comms=0.3):
+    out = io.StringIO()
+    scenario = scenario_from_options(vignette="mcm", auvs=3, comms=comms, seed=seed)
+    simulate(scenario, log=EventLog(jsonl=out))
+    return out.getvalue()
+
+
+def test_same_seed_gives_a_byte_identical_event_log():
+    a, b = _events(5), _events(5)
+    assert a == b
+    assert len(a.splitlines()) > 500
+    assert a != _events(6)
+
+
+def test_event_log_lines_carry_time_vehicle_and_event():
+    lines = [json.loads(line) for line in _events(2).splitlines()]
+    assert lines[0]["event"] == "run" and lines[-1]["event"] == "end"
+    for e in lines:
+        assert {"t", "auv", "event"} <= set(e)
+    kinds = {e["event"] for e in lines}
+    for required in ("execute", "finish", "send", "receive", "register", "detect", "complete", "predict"):
+        assert required in kinds, required
+    assert all("goal" in e for e in lines if e["event"] in ("execute", "finish", "complete"))
+
+
+def test_simulate_json_prints_the_documented_fields(capsys):
+    assert main(["simulate", "--vignette", "pipeline", "--auvs", "2", "--comms", "0.6", "--seed", "3",
+                 "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    for key in ("system", "vignette", "auvs", "comms", "seed", "completed", "mission_time_s", "goals_total",
+                "goals_missed", "goals_redundant", "targets_total", "targets_found", "battery_exhausted",
+                "events", "wall_s", "vehicles"):
+        assert key in s, key
+    assert s["vignette"] == "pipeline" and s["auvs"] == 2 and s["comms"] == 0.6
+    assert {"id", "name", "distance_m", "goals"} <= set(s["vehicles"][0])
+    assert sum(len(v["goals"]) for v in s["vehicles"]) >= s["goals_total"] - s["goals_missed"]
+
+
+def test_simulate_writes_human_and_event_logs(tmp_path, capsys):
+    log, events = tmp_path / "run.log", tmp_path / "run.jsonl"
+    assert main(["simulate", "--vignette", "mcm", "--auvs", "2", "--log", str(log), "--events", str(events)]) == 0
+    text = log.read_text()
+    assert "executing Waypoint" in text and "Mission Accomplished" in text and "Registered new AUV with id" in text
+    assert events.read_text().count("\n") > 100
+    assert "mission time" in capsys.readouterr().out
+
+
+def test_unknown_system_is_a_clear_error(capsys):
+    assert main(["simulate", "--system", "nonesuch"]) == 2
+    err = capsys.readouterr().err
+    assert "nonesuch" in err and "delphis" in err
+
+
+def test_demo_writes_log_events_and_picture(tmp_path):
+    out = tmp_path / "demo"
+    proc = subprocess.run([sys.executable, "-m", "delphis.cli", "demo", "--out", str(out), "--quiet"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "mission time" in proc.stdout
+    png = out / "demo-tracks.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+    assert "Mission Accomplished" in (out / "demo.log").read_text()
