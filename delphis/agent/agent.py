@@ -144,10 +144,12 @@ class Agent:
         if report.auv == self.auv or not self.running:
             return
         now = self.clock.now()
-        if self.fleet.update(report, now):
+        logging = self.log.enabled
+        if self.fleet.update(report, now) and logging:
             self._emit("register", peer=report.auv)
-        self._emit("receive", **{"from": report.auv}, x=report.x, y=report.y,
-                   current=report.current_goal)
+        if logging:
+            self._emit("receive", **{"from": report.auv}, x=report.x, y=report.y,
+                       current=report.current_goal)
         for target in report.targets:
             name, new = self.board.learn_target(target, self.config.merge_radius_m)
             if new:

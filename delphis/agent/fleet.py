@@ -31,6 +31,8 @@ class PeerRecord:
     pred_committed: tuple[str, ...] = ()
     # (goal, t0, x0, y0, goal location, travel s, dwell s) of the predicted step in progress
     pred_leg: tuple | None = None
+    pred_version: int = -1  # board version when the estimate was last advanced
+    pred_until: float = 0.0  # nothing to do for this peer before then, if the board is unchanged
 
     def position(self) -> tuple[float, float]:
         if self.predicting:
@@ -65,6 +67,7 @@ class FleetDatabase:
         rec.predicting = False
         rec.pred_goal = None
         rec.pred_leg = None
+        rec.pred_version = -1
         return new
 
     def known(self) -> list[int]:

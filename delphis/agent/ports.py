@@ -8,8 +8,7 @@ thing that differs between a simulated and a real-time run.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Callable, Protocol
+from typing import Callable, NamedTuple, Protocol
 
 from delphis.comms.report import StatusReport
 
@@ -44,9 +43,11 @@ class AcousticPort(Protocol):
     def broadcast(self, report: StatusReport) -> None: ...
 
 
-@dataclass(frozen=True)
-class NavFix:
-    """A navigation solution in the local frame (metres: x east, y north, z depth)."""
+class NavFix(NamedTuple):
+    """A navigation solution in the local frame (metres: x east, y north, z depth).
+
+    A named tuple rather than a dataclass: the simulator makes one per vehicle per step.
+    """
 
     t: float
     x: float
@@ -57,8 +58,7 @@ class NavFix:
     battery_fraction: float = 1.0
 
 
-@dataclass(frozen=True)
-class Detection:
+class Detection(NamedTuple):
     """The sensor (the CADCAC stand-in) reports an object at an estimated position."""
 
     t: float

@@ -46,7 +46,24 @@ class AuvMonitor:
                 if report.in_lock and rec.pred_goal in agent.plan:
                     lock_of_goal = agent.plan.completion_locks(rec.pred_goal)
                 rec.pred_committed = tuple(lock_of_goal)
+            elif rec.pred_version == agent.board.version and now < rec.pred_until:
+                # Nothing has changed since the last step and the peer is still under way.
+                if agent.log.enabled and rec.pred_leg is not None:
+                    self._place(rec, now)
+                    agent._emit("estimate", peer=rec.auv, goal=rec.pred_goal, x=rec.pred_x, y=rec.pred_y)
+                continue
             self._advance(rec, now)
+            rec.pred_version = agent.board.version
+            rec.pred_until = rec.pred_leg[7] if rec.pred_leg is not None else float("inf")
+
+    @staticmethod
+    def _place(rec, now: float) -> None:
+        """Move the estimate along the predicted step in progress to time ``now``."""
+        _, t0, x0, y0, loc, travel, _, _ = rec.pred_leg
+        if loc is not None:
+            frac = 1.0 if travel <= 0 else min(1.0, (now - t0) / travel)
+            rec.pred_x = x0 + (loc[0] - x0) * frac
+            rec.pred_y = y0 + (loc[1] - y0) * frac
 
     def _advance(self, rec, now: float) -> None:
         agent = self.agent
@@ -59,7 +76,11 @@ class AuvMonitor:
         for _ in range(MAX_STEPS_PER_TICK):
             goal = rec.pred_goal
             if goal is not None and (goal not in plan or board.is_complete(goal) or not board.is_ready(goal)):
-                goal = rec.pred_goal = None  # done by someone else meanwhile: the peer would choose again
+                # Done by someone else meanwhile: the peer would choose again from where it is now.
+                if rec.pred_leg is not None:
+                    self._place(rec, now)
+                    rec.pred_t = now
+                goal = rec.pred_goal = None
                 rec.pred_leg = None
             if goal is None:
                 state = VehicleState(rec.auv, rec.pred_x, rec.pred_y, 0.0, rec.payloads, rec.pred_t,
@@ -78,18 +99,15 @@ class AuvMonitor:
                 loc = plan.location(goal)
                 travel = 0.0 if loc is None else math.hypot(loc[0] - rec.pred_x, loc[1] - rec.pred_y) / speed
                 dwell = op.duration_s / factor if isinstance(op, (Hold, Investigate)) else 0.0
-                rec.pred_leg = (goal, rec.pred_t, rec.pred_x, rec.pred_y, loc, travel, dwell)
-            _, t0, x0, y0, loc, travel, dwell = rec.pred_leg
-            if t0 + travel + dwell > now:
-                if loc is not None:
-                    frac = 1.0 if travel <= 0 else min(1.0, (now - t0) / travel)
-                    rec.pred_x = x0 + (loc[0] - x0) * frac
-                    rec.pred_y = y0 + (loc[1] - y0) * frac
-                rec.pred_t = now
+                rec.pred_leg = (goal, rec.pred_t, rec.pred_x, rec.pred_y, loc, travel, dwell,
+                                rec.pred_t + travel + dwell)
+            _, t0, x0, y0, loc, travel, dwell, arrive = rec.pred_leg
+            if arrive > now:
+                # Still under way; where exactly matters only to the log and is computed on demand.
                 if logging:
+                    self._place(rec, now)
                     agent._emit("estimate", peer=rec.auv, goal=goal, x=rec.pred_x, y=rec.pred_y)
                 return
-            arrive = t0 + travel + dwell
             if loc is not None:
                 rec.pred_x, rec.pred_y = loc[0], loc[1]
             rec.pred_t = arrive

@@ -48,9 +48,8 @@ def candidate_goals(board: Board, me: VehicleState) -> list[str]:
     plan = board.plan
     in_progress = {g for a, g in board.current.items() if a != me.auv}
     held = locks_held_by_others(board, me.auv)
-    facts = me.facts()
     out = []
-    for name in board.available(facts):
+    for name in board.available(me.facts() if board.time_dependent else None):
         if name in in_progress:
             continue
         if held and any(lock in held for lock in plan.execution_locks(name)):

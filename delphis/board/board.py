@@ -108,6 +108,8 @@ class Board:
         # Bumped on every change a decision could depend on, so callers can skip re-deciding.
         self.version = 0
         self._constrained = False
+        self._predicted = 0  # how many done facts are predictions
+        self._available: tuple[int, list[str]] | None = None
         self._build()
 
     # -- construction --------------------------------------------------------
@@ -224,8 +226,12 @@ class Board:
         if old is not None:
             if status < old:
                 self.done[name] = status  # better provenance, same state
+                if old.provenance is Provenance.PREDICTED and status.provenance is not Provenance.PREDICTED:
+                    self._predicted -= 1
             return False
         self.done[name] = status
+        if status.provenance is Provenance.PREDICTED:
+            self._predicted += 1
         self.version += 1
         changed_c, changed_d = self._refresh([name], [name])
         return bool(changed_c or changed_d)
@@ -253,7 +259,8 @@ class Board:
             n = pending.pop(0)
             if n not in self.done:
                 continue
-            del self.done[n]
+            if self.done.pop(n).provenance is Provenance.PREDICTED:
+                self._predicted -= 1
             self.version += 1
             removed.append(n)
             _, changed_d = self._refresh([n], [n])
@@ -273,6 +280,8 @@ class Board:
         return self.retract(name)
 
     def predictions_about(self, auv: int) -> list[str]:
+        if not self._predicted:
+            return []
         return sorted((n for n, s in self.done.items()
                        if s.provenance is Provenance.PREDICTED and s.auv == auv),
                       key=self.plan.goal_id)
@@ -357,9 +366,12 @@ class Board:
 
     def available(self, facts: WorldFacts | None = None) -> list[str]:
         """Ready leaf goals whose constraints (and their ancestors') hold, in plan order."""
-        names = sorted(self.ready_leaves, key=self.plan.goal_id)
+        cached = self._available
+        if cached is None or cached[0] != self.version:
+            cached = self._available = (self.version, sorted(self.ready_leaves, key=self.plan.goal_id))
+        names = cached[1]
         if facts is None or not self._constrained:
-            return names
+            return list(names)
         return [n for n in names if self.constraints_hold(n, facts)]
 
     def constraints_hold(self, name: str, facts: WorldFacts) -> bool:
