@@ -64,3 +64,15 @@ def test_completion_lock_commits_the_vehicle_to_its_super_goal():
     free = VehicleState(1, 0, 0, payloads=BOTH)
     # An uncommitted vehicle at the same place would take the closer W3 (10, 0) instead.
     assert select_goal(board, free) == "W3"
+
+
+def test_nested_completion_locks_bind_to_the_innermost_started_one():
+    plan = lawnmower()
+    search = plan["Search"]
+    search.execution_lock = search.completion_lock = True
+    plan = Plan(plan.root, templates=plan.templates)
+    board = Board(plan)
+    board.post_done("W0", Status(Provenance.OBSERVED, 1.0, 1))
+    # At (10, 1) the vehicle is nearer W3 (Leg 1), but it has started Leg 0 and must finish it.
+    me = VehicleState(1, 10, 1, payloads=BOTH, committed=("Leg 0", "Search"))
+    assert select_goal(board, me) == "W1"

@@ -59,8 +59,8 @@ def candidate_goals(board: Board, me: VehicleState) -> list[str]:
         out.append(name)
     committed = [c for c in me.committed if c in plan and not board.is_complete(c) and c not in held]
     if committed:
-        inside = [n for n in out if any(plan.is_within(n, c) for c in committed)]
-        return inside
+        # Nested completion locks (a locked leg inside a locked search): the innermost one binds.
+        return [n for n in out if all(plan.is_within(n, c) for c in committed)]
     return out
 
 
