@@ -1,0 +1,100 @@
+"""The agent sees the world only through its ports."""
+
+import subprocess
+import sys
+
+from delphis.agent.agent import ACCOMPLISHED, HOLDING, IN_PROGRESS, Agent
+from delphis.agent.config import AgentConfig
+from delphis.agent.events import EventLog
+from delphis.agent.ports import Detection, NavFix
+from delphis.comms.report import StatusReport
+from delphis.plan.model import Goal, Investigate, Plan, Waypoint
+from delphis.sim.kernel import EventKernel
+
+
+def test_the_agent_imports_neither_simulator_nor_bus():
+    code = ("import sys, delphis.agent.agent, delphis.agent.prediction, delphis.agent.monitor;"
+            "print(sorted(m for m in sys.modules if m.startswith(('delphis.sim', 'delphis.deploy', 'lcm'))))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
+
+
+class Autopilot:
+    """Records what the agent commands, as a vehicle adapter would receive it."""
+
+    def __init__(self):
+        self.commands = []
+
+    def goto(self, x, y, z, speed_mps, tolerance_m):
+        self.commands.append(("goto", x, y))
+
+    def hold(self):
+        self.commands.append(("hold",))
+
+    def payload(self, name, on):
+        self.commands.append(("payload", name, on))
+
+    def stop(self):
+        self.commands.append(("stop",))
+
+
+class Modem:
+    def __init__(self):
+        self.sent = []
+
+    def broadcast(self, report):
+        self.sent.append(report)
+
+
+def plan():
+    targets = Goal("Targets", priority=5, target_template="Target")
+    template = Goal("Target", operation=Investigate(0, 0, duration_s=4.0, tolerance_m=1.0))
+    return Plan(Goal("M", [Goal("W0", operation=Waypoint(0, 10, tolerance_m=1.0)),
+                           Goal("W1", operation=Waypoint(10, 10, tolerance_m=1.0)), targets]),
+                templates={"Target": template})
+
+
+def test_an_agent_driven_by_hand_through_its_ports():
+    clock = EventKernel()
+    pilot, modem = Autopilot(), Modem()
+    log = EventLog(keep=True)
+    agent = Agent(AgentConfig(auv=7, broadcast_interval_s=2.0), plan(), clock, pilot, modem, log)
+    agent.on_nav(NavFix(0.0, 0.0, 0.0))
+    agent.start()
+    clock.run(until=2.5)
+    assert agent.state == IN_PROGRESS and agent.goal == "W0"
+    assert pilot.commands == [("goto", 0.0, 10.0)]
+    assert len(modem.sent) == 2 and modem.sent[0].auv == 7 and modem.sent[-1].current_goal == "W0"
+    agent.on_nav(NavFix(3.0, 0.2, 9.5))  # arrived within tolerance
+    assert pilot.commands[-1] == ("goto", 10.0, 10.0)
+    # A detection appears: a higher-priority investigation pre-empts W1.
+    agent.on_detection(Detection(3.5, 6.0, 10.0))
+    assert agent.goal == "Target 7.1" and pilot.commands[-1] == ("goto", 6.0, 10.0)
+    assert [e["reason"] for e in log.of("abort")] == ["better goal Target 7.1"]
+    agent.on_nav(NavFix(5.0, 6.0, 10.2))
+    assert pilot.commands[-1] == ("hold",)  # investigating takes a hold of 4 s
+    clock.run(until=9.5)
+    assert "Target 7.1" in agent.board.completed()
+    assert agent.goal == "W1"
+    # A peer reports W1 done: the monitor drops it and, with nothing left, the agent is finished.
+    peer = StatusReport(auv=3, vehicle_type="transit", t=10.0, x=10.0, y=10.0, completed=("W1",))
+    agent.on_report(peer)
+    assert agent.state == ACCOMPLISHED and pilot.commands[-1] == ("stop",)
+    assert [e["peer"] for e in log.of("register")] == [3]
+
+
+def test_with_nothing_available_the_agent_holds_until_something_is():
+    clock = EventKernel()
+    pilot, modem = Autopilot(), Modem()
+    p = Plan(Goal("M", [Goal("A", operation=Waypoint(0, 5)), Goal("B", operation=Waypoint(5, 5))]))
+    agent = Agent(AgentConfig(auv=1, payloads=()), p, clock, pilot, modem)
+    agent.on_nav(NavFix(0.0, 0.0, 0.0))
+    agent.start()
+    # A peer is on A, the closer goal: the agent takes B, the other one.
+    agent.on_report(StatusReport(auv=2, vehicle_type="transit", t=0.0, x=0.0, y=4.0, current_goal="A"))
+    clock.run(until=3.5)
+    assert agent.goal == "B"
+    agent.on_report(StatusReport(auv=3, vehicle_type="transit", t=3.6, x=5.0, y=4.0, current_goal="B"))
+    clock.run(until=5.0)
+    # Vehicle 3 is better placed on B: this agent yields and, with A taken, holds.
+    assert agent.state == HOLDING and pilot.commands[-1] == ("hold",)
