@@ -1,0 +1,218 @@
+"""Acoustic channel models: which broadcasts get through (thesis 6.4.3).
+
+The thesis cared about the *lack* of information between vehicles, not about
+acoustics, and modelled the worst case: every vehicle deaf at once, for random
+stretches. :class:`BlackoutChannel` is that model; :class:`BernoulliChannel`
+loses each message on each link independently, for comparison; and
+:class:`PerfectChannel` is the 100 % baseline that defines the expected mission
+time.
+
+Every model draws from a private generator seeded once, at construction, from
+the run's ``random.Random``. The loss pattern therefore depends only on the run
+seed and not on how often or in what order the simulator asks, nor on how many
+numbers other components (such as a noisy sensor) draw.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import random
+from bisect import bisect_right
+
+from delphis.comms.errors import ChannelError
+
+MODELS = ("perfect", "blackout", "bernoulli")
+
+
+def _private_rng(rng: random.Random | None, model: str) -> random.Random:
+    if rng is None:
+        raise ValueError(f"the {model} channel needs the run's seeded random.Random")
+    return random.Random(rng.getrandbits(64))
+
+
+def _check_success(success) -> float:
+    if isinstance(success, bool) or not isinstance(success, (int, float)) or not 0.0 <= success <= 1.0:
+        raise ChannelError(f"success rate must be a number from 0 to 1, got {success!r}", key="success")
+    return float(success)
+
+
+def _check_max_blackout(max_blackout_s) -> float:
+    if isinstance(max_blackout_s, bool) or not isinstance(max_blackout_s, (int, float)) \
+            or not 0.0 < max_blackout_s < math.inf:
+        raise ChannelError(f"must be a positive number of seconds, got {max_blackout_s!r}",
+                           key="max_blackout_s")
+    return float(max_blackout_s)
+
+
+class Channel:
+    """What every channel model answers.
+
+    ``delivers`` is asked once per (broadcast, receiver) pair; ``is_up`` and
+    ``blackouts_until`` describe fleet-wide outages for logs and the viewer.
+    """
+
+    model = "channel"
+
+    def delivers(self, t: float, sender: int, receiver: int) -> bool:
+        return self.is_up(t)
+
+    def is_up(self, t: float) -> bool:
+        raise NotImplementedError
+
+    def blackouts_until(self, t: float) -> list[tuple[float, float]]:
+        """Fleet-wide outages ``(start, end)`` from time 0 up to ``t`` (the last one clipped at ``t``)."""
+        raise NotImplementedError
+
+    def describe(self) -> dict:
+        """The model's parameters, for run headers and summaries."""
+        return {"model": self.model}
+
+
+class PerfectChannel(Channel):
+    """Every message reaches every vehicle."""
+
+    model = "perfect"
+
+    def delivers(self, t: float, sender: int, receiver: int) -> bool:
+        return True
+
+    def is_up(self, t: float) -> bool:
+        return True
+
+    def blackouts_until(self, t: float) -> list[tuple[float, float]]:
+        return []
+
+    def describe(self) -> dict:
+        return {"model": self.model, "success": 1.0}
+
+
+class BlackoutChannel(Channel):
+    """The thesis's worst case: the whole fleet is up, then deaf, in random cycles.
+
+    Each cycle has a length ``L`` drawn uniformly from (0, ``max_blackout_s``];
+    the channel is up for ``success * L`` and then down for the rest, so the
+    long-run fraction of up time is ``success`` and no blackout outlasts
+    ``max_blackout_s``. Cycles are drawn lazily as later times are asked about
+    and kept, so a time can be asked about again, in any order.
+    """
+
+    model = "blackout"
+
+    def __init__(self, success: float, max_blackout_s: float, rng: random.Random):
+        self.success = _check_success(success)
+        self.max_blackout_s = _check_max_blackout(max_blackout_s)
+        self._rng = _private_rng(rng, self.model)
+        self._ups: list[float] = []
+        self._ends: list[float] = []
+        self._i = 0
+
+    def _extend(self, t: float) -> None:
+        ends, ups = self._ends, self._ups
+        rand = self._rng.random
+        span, s = self.max_blackout_s, self.success
+        start = ends[-1] if ends else 0.0
+        while start <= t:
+            length = span * (1.0 - rand())
+            ups.append(start + s * length)
+            start += length
+            ends.append(start)
+
+    def _cycle(self, t: float) -> int:
+        """Index of the cycle containing ``t``: O(1) for times near the last one asked about."""
+        ends = self._ends
+        if not ends or ends[-1] <= t:
+            self._extend(t)
+        i = self._i
+        if ends[i] <= t:
+            i += 1
+            if ends[i] <= t:
+                i = bisect_right(ends, t)
+        elif i and ends[i - 1] > t:
+            i = bisect_right(ends, t)
+        self._i = i
+        return i
+
+    def is_up(self, t: float) -> bool:
+        s = self.success
+        if s >= 1.0:
+            return True
+        if s <= 0.0:
+            return False
+        if t < 0.0:
+            t = 0.0
+        return t < self._ups[self._cycle(t)]
+
+    def blackouts_until(self, t: float) -> list[tuple[float, float]]:
+        if t <= 0.0 or self.success >= 1.0:
+            return []
+        if self.success <= 0.0:
+            return [(0.0, t)]
+        last = self._cycle(t)
+        out = []
+        for up_end, end in zip(self._ups[:last + 1], self._ends[:last + 1]):
+            if up_end < t and up_end < end:
+                out.append((up_end, end if end < t else t))
+        return out
+
+    def describe(self) -> dict:
+        return {"model": self.model, "success": self.success, "max_blackout_s": self.max_blackout_s}
+
+
+class BernoulliChannel(Channel):
+    """Each (broadcast, receiver) pair gets through independently with probability ``success``."""
+
+    model = "bernoulli"
+
+    def __init__(self, success: float, rng: random.Random):
+        self.success = _check_success(success)
+        self._rng = _private_rng(rng, self.model)
+
+    def delivers(self, t: float, sender: int, receiver: int) -> bool:
+        return self._rng.random() < self.success
+
+    def is_up(self, t: float) -> bool:
+        return self.success > 0.0
+
+    def blackouts_until(self, t: float) -> list[tuple[float, float]]:
+        return [(0.0, t)] if self.success <= 0.0 and t > 0.0 else []
+
+    def describe(self) -> dict:
+        return {"model": self.model, "success": self.success}
+
+
+def check_channel(model: str, success: float = 1.0, max_blackout_s: float = 60.0) -> None:
+    """Raise :class:`ChannelError` unless ``make_channel`` would accept these parameters.
+
+    Lets a scenario be checked when it is loaded, before any run draws a seed.
+    """
+    if model not in MODELS:
+        close = difflib.get_close_matches(str(model), MODELS, n=1)
+        hint = f" (did you mean '{close[0]}'?)" if close else f" (choose one of {', '.join(MODELS)})"
+        raise ChannelError(f"unknown channel model {model!r}{hint}", key="model")
+    success = _check_success(success)
+    if model == "perfect" and success != 1.0:
+        raise ChannelError(f"the perfect channel delivers everything; got success {success!r} "
+                           "(use model 'blackout' or 'bernoulli' for loss)", key="success")
+    if model == "blackout":
+        _check_max_blackout(max_blackout_s)
+
+
+def make_channel(model: str, success: float = 1.0, max_blackout_s: float = 60.0,
+                 rng: random.Random | None = None) -> Channel:
+    """Build a channel by name, as scenario files and CLI flags ask for one."""
+    check_channel(model, success, max_blackout_s)
+    if model == "perfect":
+        return PerfectChannel()
+    if model == "blackout":
+        return BlackoutChannel(success, max_blackout_s, rng)
+    return BernoulliChannel(success, rng)
+
+
+def acoustic_delay_s(distance_m: float, sound_speed: float = 1500.0) -> float:
+    """Time for an acoustic message to travel ``distance_m`` (about 0.67 ms per metre in sea water)."""
+    if not distance_m >= 0.0:
+        raise ValueError(f"distance must be >= 0 m, got {distance_m!r}")
+    if not sound_speed > 0.0:
+        raise ValueError(f"sound speed must be > 0 m/s, got {sound_speed!r}")
+    return distance_m / sound_speed

@@ -1,0 +1,636 @@
+"""Scenario files: everything that defines one simulated run, in TOML.
+
+A scenario fixes the seed, the mission (a generated vignette or a plan file),
+the sensor, the acoustic channel, the fleet and optionally the targets, so that
+a run can be named, shared, repeated and swept. Every key is optional and
+defaults to the thesis's experimental set-up (chapter 6). The fleet comes
+from ``[[vehicle]]`` tables or, without them, from the caller's ``auvs``
+(``delphis simulate --auvs``), falling back to :data:`DEFAULT_AUVS` vehicles.
+
+Mistakes are reported as :class:`ScenarioError` naming the file, the key and
+its line. ``tomllib`` keeps no positions, so the loader indexes the source text
+itself: every table header and ``key =`` line, by table and occurrence.
+
+The plan file is only checked for existence here; :mod:`delphis.plan.xml`
+loads it.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import os
+import re
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from delphis.comms.channels import Channel, check_channel, make_channel
+from delphis.comms.errors import ChannelError
+from delphis.errors import DelphisError, Located
+from delphis.sim.vehicle import VehicleParams
+
+VIGNETTES = ("mcm", "pipeline")
+CODECS = ("full", "frame32")
+# The fleet when neither [[vehicle]] tables nor --auvs give one (the demo's three vehicles).
+DEFAULT_AUVS = 3
+MAX_AUV_ID = 255
+MAX_SEED = 2**63 - 1  # TOML integers are 64-bit
+
+
+class ScenarioError(Located, DelphisError):
+    """A scenario (file or options) is malformed; names the file, line and key when known."""
+
+    def __init__(self, message: str, *, file: str | None = None, line: int | None = None,
+                 col: int | None = None, key: str | None = None):
+        self.message = message
+        self.file = file
+        self.line = line
+        self.col = col
+        self.key = key
+        super().__init__(self.__str__())
+
+    def __str__(self) -> str:
+        where = f"{self.location()}: " if self.file is not None or self.line else ""
+        what = f"{self.key}: " if self.key else ""
+        return f"{where}error: {what}{self.message}"
+
+
+# ---------------------------------------------------------------------------
+# The scenario model
+
+
+@dataclass(frozen=True)
+class MissionSpec:
+    """Which mission: a generated vignette (with its shape) or a BIIMAPS plan file."""
+
+    vignette: str | None = "mcm"
+    plan: str | None = None
+    legs: int | None = None
+    leg_length_m: float | None = None
+    spacing_m: float | None = None
+    lock_search: bool = False
+    origin: tuple[float, float] | None = None
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """The target-acquisition stand-in (6.4.4); a radius of None means the vignette's."""
+
+    detection_radius_m: float | None = None
+    position_noise_m: float = 0.0
+
+
+@dataclass(frozen=True)
+class ChannelSpec:
+    """The acoustic channel model (6.4.3)."""
+
+    model: str = "blackout"
+    success: float = 1.0
+    max_blackout_s: float = 60.0
+
+    def build(self, rng) -> Channel:
+        return make_channel(self.model, self.success, self.max_blackout_s, rng)
+
+
+@dataclass(frozen=True)
+class VehicleSpec:
+    """One vehicle of the fleet: identity, capabilities, start and performance."""
+
+    id: int
+    name: str
+    type: str = "intervention"
+    speed_mps: float = 0.5
+    payloads: tuple[str, ...] = ("sidescan", "camera")
+    broadcast_interval_s: float = 3.0
+    start_delay_s: float = 0.0
+    start: tuple[float, float, float] = (0.0, -10.0, 0.0)
+    endurance_s: float = 7200.0
+    turn_rate_dps: float = 30.0
+    accel_mps2: float = 0.2
+
+    def params(self) -> VehicleParams:
+        return VehicleParams(speed_mps=self.speed_mps, max_turn_rate_dps=self.turn_rate_dps,
+                             max_accel_mps2=self.accel_mps2, endurance_s=self.endurance_s)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One run.
+
+    An empty ``vehicles`` means the fleet is still to be chosen (by
+    :func:`scenario_from_options`); ``targets`` of None means the vignette's
+    own targets; ``source`` is where the scenario was read from.
+    """
+
+    seed: int = 7
+    time_limit_s: float = 7200.0
+    system: str = "delphis"
+    codec: str = "full"
+    mission: MissionSpec = field(default_factory=MissionSpec)
+    sensor: SensorSpec = field(default_factory=SensorSpec)
+    channel: ChannelSpec = field(default_factory=ChannelSpec)
+    vehicles: list[VehicleSpec] = field(default_factory=list)
+    targets: list[tuple[float, float, float]] | None = None
+    source: str | None = field(default=None, compare=False)
+
+    def with_options(self, **options: Any) -> "Scenario":
+        """This scenario with ``delphis simulate`` flags applied (see :func:`scenario_from_options`)."""
+        return scenario_from_options(base=self, **options)
+
+
+def default_fleet(n: int) -> list[VehicleSpec]:
+    """``n`` identical intervention AUVs, side by side 5 m apart on the line y = -10."""
+    return [VehicleSpec(id=i, name=f"AUV {i}", start=(5.0 * (i - 1), -10.0, 0.0)) for i in range(1, n + 1)]
+
+
+# ---------------------------------------------------------------------------
+# Locating keys in the source text
+
+_ARRAY_HEADER = re.compile(r"\s*\[\[\s*([^\]]*?)\s*\]\]")
+_TABLE_HEADER = re.compile(r"\s*\[\s*([^\]\[]*?)\s*\]")
+_KEY_LINE = re.compile(r"""\s*((?:[A-Za-z0-9_\-]+|"[^"]*"|'[^']*')(?:\s*\.\s*(?:[A-Za-z0-9_\-]+|"[^"]*"|'[^']*'))*)\s*=""")
+
+
+def _norm_key(raw: str) -> str:
+    return ".".join(p.strip().strip("\"'") for p in raw.split("."))
+
+
+class _SourceIndex:
+    """Line and column of every table header and ``key =`` line, by (table, occurrence, key)."""
+
+    def __init__(self, text: str):
+        self.headers: dict[tuple[str, int], tuple[int, int]] = {}
+        self.keys: dict[tuple[str, int, str], tuple[int, int]] = {}
+        self.duplicate: tuple[int, int, str] | None = None
+        counts: dict[str, int] = {}
+        table = ("", 0)
+        in_multiline = None
+        lines = text.splitlines()
+        self.last_line = max(1, len(lines))
+        for n, raw in enumerate(lines, 1):
+            if in_multiline:
+                if raw.count(in_multiline) % 2 == 1:
+                    in_multiline = None
+                continue
+            m = _ARRAY_HEADER.match(raw)
+            if m:
+                name = _norm_key(m.group(1))
+                ordinal = counts.get(name, 0)
+                counts[name] = ordinal + 1
+                table = (name, ordinal)
+                self.headers[table] = (n, raw.index("[") + 1)
+                continue
+            m = _TABLE_HEADER.match(raw)
+            if m:
+                table = (_norm_key(m.group(1)), 0)
+                self.headers.setdefault(table, (n, raw.index("[") + 1))
+                continue
+            m = _KEY_LINE.match(raw)
+            if m:
+                key = _norm_key(m.group(1))
+                where = (table[0], table[1], key)
+                pos = (n, m.start(1) + 1)
+                if where in self.keys and self.duplicate is None:
+                    self.duplicate = (n, pos[1], key)
+                self.keys.setdefault(where, pos)
+                for quote in ('"""', "'''"):
+                    if raw.count(quote) % 2 == 1:
+                        in_multiline = quote
+
+    def find(self, table: str, ordinal: int, key: str | None) -> tuple[int | None, int | None]:
+        if key is not None:
+            pos = self.keys.get((table, ordinal, key))
+            if pos is None and table:
+                pos = self.keys.get(("", 0, f"{table}.{key}"))
+            if pos is not None:
+                return pos
+        pos = self.headers.get((table, ordinal))
+        if pos is None and table:
+            pos = self.keys.get(("", 0, table))
+        if pos is None and not table and key is not None:
+            pos = self.headers.get((key, 0))
+        return pos if pos is not None else (None, None)
+
+
+class _Table:
+    """One TOML table being read: typed getters whose errors point at the key's line."""
+
+    def __init__(self, reader: "_Reader", name: str, ordinal: int, data: dict, allowed: tuple[str, ...]):
+        self.reader, self.name, self.ordinal, self.data = reader, name, ordinal, data
+        for key in data:
+            if key not in allowed:
+                close = difflib.get_close_matches(key, allowed, n=1, cutoff=0.6)
+                hint = f"; did you mean '{close[0]}'?" if close else f"; known keys: {', '.join(allowed)}"
+                raise self.error(key, f"unknown key{hint}")
+
+    def label(self, key: str | None) -> str:
+        if self.name and key:
+            return f"{self.name}.{key}"
+        return key or self.name
+
+    def error(self, key: str | None, message: str) -> ScenarioError:
+        line, col = self.reader.index.find(self.name, self.ordinal, key)
+        return ScenarioError(message, file=self.reader.file, line=line, col=col, key=self.label(key))
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def number(self, key: str, default, *, low: float = -math.inf, low_ok: bool = True,
+               high: float = math.inf) -> float | None:
+        if key not in self.data:
+            return default
+        value = self.data[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.error(key, f"must be a number, got {_show(value)}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise self.error(key, f"must be a finite number, got {value!r}")
+        if value < low or (value == low and not low_ok) or value > high:
+            if high < math.inf:
+                bound = f"from {low:g} to {high:g}"
+            else:
+                bound = f"{'>=' if low_ok else '>'} {low:g}"
+            raise self.error(key, f"must be {bound}, got {value:g}")
+        return value
+
+    def positive(self, key: str, default):
+        return self.number(key, default, low=0.0, low_ok=False)
+
+    def integer(self, key: str, default, *, low: int | None = None, high: int | None = None) -> int | None:
+        if key not in self.data:
+            return default
+        value = self.data[key]
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(key, f"must be an integer, got {_show(value)}")
+        if (low is not None and value < low) or (high is not None and value > high):
+            bound = f"from {low} to {high}" if high is not None else f">= {low}"
+            raise self.error(key, f"must be {bound}, got {value}")
+        return value
+
+    def string(self, key: str, default, choices: tuple[str, ...] | None = None) -> str | None:
+        if key not in self.data:
+            return default
+        value = self.data[key]
+        if not isinstance(value, str):
+            raise self.error(key, f"must be a string, got {_show(value)}")
+        if not value.strip():
+            raise self.error(key, "must not be empty")
+        if choices is not None and value not in choices:
+            close = difflib.get_close_matches(value, choices, n=1)
+            hint = f"did you mean '{close[0]}'?" if close else f"choose one of {', '.join(choices)}"
+            raise self.error(key, f"unknown value {value!r}; {hint}")
+        return value
+
+    def boolean(self, key: str, default: bool) -> bool:
+        if key not in self.data:
+            return default
+        value = self.data[key]
+        if not isinstance(value, bool):
+            raise self.error(key, f"must be true or false, got {_show(value)}")
+        return value
+
+    def numbers(self, key: str, default, lengths: tuple[int, ...]) -> tuple[float, ...] | None:
+        if key not in self.data:
+            return default
+        value = self.data[key]
+        if not isinstance(value, list) or len(value) not in lengths or any(
+                isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in value):
+            want = " or ".join(str(n) for n in lengths)
+            raise self.error(key, f"must be a list of {want} numbers, got {_show(value)}")
+        return tuple(float(v) for v in value)
+
+
+def _show(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, dict):
+        return "a table"
+    return repr(value)
+
+
+class _Reader:
+    def __init__(self, file: str, text: str):
+        self.file = file
+        self.index = _SourceIndex(text)
+        self.top = _Table(self, "", 0, {}, ())
+
+    def table(self, data: dict, name: str, allowed: tuple[str, ...]) -> _Table:
+        """The single table ``[name]`` (empty when absent)."""
+        value = data.get(name, {})
+        if not isinstance(value, dict):
+            raise self.top.error(name, f"must be a table [{name}], got {_show(value)}")
+        return _Table(self, name, 0, value, allowed)
+
+    def tables(self, data: dict, name: str, allowed: tuple[str, ...]) -> list[_Table] | None:
+        """The array of tables ``[[name]]`` (None when absent)."""
+        if name not in data:
+            return None
+        value = data[name]
+        if not isinstance(value, list) or any(not isinstance(v, dict) for v in value):
+            raise self.top.error(name, f"must be written as [[{name}]] tables, one per {name}")
+        return [_Table(self, name, i, v, allowed) for i, v in enumerate(value)]
+
+
+# ---------------------------------------------------------------------------
+# Loading
+
+_TOP_KEYS = ("seed", "time_limit_s", "system", "codec", "mission", "sensor", "channel", "vehicle", "target")
+_MISSION_KEYS = ("vignette", "plan", "legs", "leg_length_m", "spacing_m", "lock_search", "origin")
+_SENSOR_KEYS = ("detection_radius_m", "position_noise_m")
+_CHANNEL_KEYS = ("model", "success", "max_blackout_s")
+_VEHICLE_KEYS = ("id", "name", "type", "speed_mps", "payloads", "broadcast_interval_s", "start_delay_s",
+                 "start", "endurance_s", "turn_rate_dps", "accel_mps2")
+_TARGET_KEYS = ("x", "y", "z")
+_VIGNETTE_SHAPE = ("legs", "leg_length_m", "spacing_m", "lock_search")
+_DEFAULT = Scenario()
+_VD = VehicleSpec(id=1, name="AUV 1")
+
+
+def load_scenario(path: str | os.PathLike, auvs: int | None = None) -> Scenario:
+    """Read a scenario file; a relative plan path is taken relative to the file."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as e:
+        raise ScenarioError(f"cannot read scenario: {e.strerror or e}", file=str(path)) from None
+    except UnicodeDecodeError as e:
+        raise ScenarioError(f"not UTF-8 text ({e.reason})", file=str(path)) from None
+    return loads_scenario(text, source=str(path), auvs=auvs)
+
+
+def loads_scenario(text: str, source: str | None = None, auvs: int | None = None) -> Scenario:
+    """Parse scenario text; ``source`` names it in errors and anchors a relative plan path.
+
+    Without ``[[vehicle]]`` tables the fleet is left empty for the caller to
+    choose, unless ``auvs`` is given (the default fleet of that size). With
+    tables, ``auvs`` selects the first ``auvs`` vehicles.
+    """
+    file = source or "<scenario>"
+    base_dir = Path(source).parent if source else Path.cwd()
+    reader = _Reader(file, text)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise _syntax_error(e, reader) from None
+
+    top = _Table(reader, "", 0, data, _TOP_KEYS)
+    seed = top.integer("seed", _DEFAULT.seed, low=0, high=MAX_SEED)
+    time_limit = top.positive("time_limit_s", _DEFAULT.time_limit_s)
+    system = top.string("system", _DEFAULT.system)
+    codec = top.string("codec", _DEFAULT.codec, CODECS)
+
+    mission = _read_mission(reader.table(data, "mission", _MISSION_KEYS), base_dir)
+
+    sensor_t = reader.table(data, "sensor", _SENSOR_KEYS)
+    sensor = SensorSpec(detection_radius_m=sensor_t.positive("detection_radius_m", None),
+                        position_noise_m=sensor_t.number("position_noise_m", _DEFAULT.sensor.position_noise_m,
+                                                         low=0.0))
+
+    channel = _read_channel(reader.table(data, "channel", _CHANNEL_KEYS))
+
+    vehicle_tables = reader.tables(data, "vehicle", _VEHICLE_KEYS)
+    if vehicle_tables == []:
+        raise reader.top.error("vehicle", "the fleet is empty: give at least one [[vehicle]] or leave the key out")
+    vehicles = _read_vehicles(vehicle_tables or [])
+
+    target_tables = reader.tables(data, "target", _TARGET_KEYS)
+    targets = None
+    if target_tables is not None:
+        targets = []
+        for t in target_tables:
+            for key in ("x", "y"):
+                if not t.has(key):
+                    raise t.error(None, f"a [[target]] needs '{key}'")
+            targets.append((t.number("x", 0.0), t.number("y", 0.0), t.number("z", 0.0)))
+
+    vehicles = _fleet(vehicles, auvs, file)
+    return Scenario(seed=seed, time_limit_s=time_limit, system=system, codec=codec, mission=mission,
+                    sensor=sensor, channel=channel, vehicles=vehicles, targets=targets, source=source)
+
+
+def _syntax_error(e: tomllib.TOMLDecodeError, reader: _Reader) -> ScenarioError:
+    message = str(e)
+    m = re.search(r"\s*\(at line (\d+), column (\d+)\)$", message)
+    if m:
+        return ScenarioError(f"invalid TOML: {message[:m.start()]}", file=reader.file,
+                             line=int(m.group(1)), col=int(m.group(2)))
+    message = re.sub(r"\s*\(at end of document\)$", "", message)
+    dup = reader.index.duplicate
+    if dup is not None and "overwrite" in message:
+        return ScenarioError(f"invalid TOML: '{dup[2]}' is given twice", file=reader.file,
+                             line=dup[0], col=dup[1], key=dup[2])
+    return ScenarioError(f"invalid TOML: {message} (at the end of the file)", file=reader.file,
+                         line=reader.index.last_line)
+
+
+def _resolve_plan(value: str, base_dir: Path) -> Path:
+    p = Path(value).expanduser()
+    if not p.is_absolute():
+        p = base_dir / p
+    return p.resolve()
+
+
+def _read_mission(t: _Table, base_dir: Path) -> MissionSpec:
+    vignette = t.string("vignette", None, VIGNETTES)
+    plan = t.string("plan", None)
+    if vignette is not None and plan is not None:
+        raise t.error("plan", "give either a vignette or a plan file, not both")
+    if plan is not None:
+        for key in _VIGNETTE_SHAPE:
+            if t.has(key):
+                raise t.error(key, "shapes a generated vignette; a plan file defines its own goals")
+        path = _resolve_plan(plan, base_dir)
+        if not path.is_file():
+            raise t.error("plan", f"plan file not found: {path}")
+        plan = str(path)
+    legs = t.integer("legs", None, low=1)
+    leg_length = t.positive("leg_length_m", None)
+    spacing = t.positive("spacing_m", None)
+    lock_search = t.boolean("lock_search", False)
+    origin = t.numbers("origin", None, (2,))
+    if origin is not None and not (-90.0 <= origin[0] <= 90.0 and -180.0 <= origin[1] <= 180.0):
+        raise t.error("origin", f"must be [latitude, longitude] in degrees, got {list(origin)}")
+    return MissionSpec(vignette=None if plan is not None else (vignette or "mcm"), plan=plan, legs=legs,
+                       leg_length_m=leg_length, spacing_m=spacing, lock_search=lock_search, origin=origin)
+
+
+def _read_channel(t: _Table) -> ChannelSpec:
+    default = ChannelSpec()
+    model = t.string("model", default.model)
+    success = t.number("success", default.success)
+    max_blackout = t.number("max_blackout_s", default.max_blackout_s)
+    try:
+        check_channel(model, success, max_blackout)
+    except ChannelError as e:
+        raise t.error(e.key, e.message) from None
+    return ChannelSpec(model=model, success=success, max_blackout_s=max_blackout)
+
+
+def _read_vehicles(tables: list[_Table]) -> list[VehicleSpec]:
+    vehicles: list[VehicleSpec] = []
+    seen: dict[int, int] = {}
+    for i, t in enumerate(tables):
+        vid = t.integer("id", i + 1, low=1, high=MAX_AUV_ID)
+        if vid in seen:
+            raise t.error("id", f"vehicle id {vid} is already used by vehicle #{seen[vid] + 1}")
+        seen[vid] = i
+        payloads = _VD.payloads
+        if t.has("payloads"):
+            value = t.data["payloads"]
+            if not isinstance(value, list) or any(not isinstance(p, str) for p in value):
+                raise t.error("payloads", f"must be a list of payload names, got {_show(value)}")
+            for p in value:
+                if not p.strip():
+                    raise t.error("payloads", "payload names must not be empty")
+            if len(set(value)) != len(value):
+                raise t.error("payloads", "a payload is listed twice")
+            payloads = tuple(value)
+        start = t.numbers("start", (5.0 * i, -10.0, 0.0), (2, 3))
+        if len(start) == 2:
+            start = (start[0], start[1], 0.0)
+        vehicles.append(VehicleSpec(
+            id=vid,
+            name=t.string("name", f"AUV {vid}"),
+            type=t.string("type", _VD.type),
+            speed_mps=t.positive("speed_mps", _VD.speed_mps),
+            payloads=payloads,
+            broadcast_interval_s=t.positive("broadcast_interval_s", _VD.broadcast_interval_s),
+            start_delay_s=t.number("start_delay_s", _VD.start_delay_s, low=0.0),
+            start=start,
+            endurance_s=t.positive("endurance_s", _VD.endurance_s),
+            turn_rate_dps=t.positive("turn_rate_dps", _VD.turn_rate_dps),
+            accel_mps2=t.positive("accel_mps2", _VD.accel_mps2),
+        ))
+    return vehicles
+
+
+def _check_auvs(auvs: Any) -> int:
+    if isinstance(auvs, bool) or not isinstance(auvs, int) or not 1 <= auvs <= MAX_AUV_ID:
+        raise ScenarioError(f"must be a whole number of vehicles from 1 to {MAX_AUV_ID}, got {auvs!r}",
+                            key="auvs")
+    return auvs
+
+
+def _fleet(vehicles: list[VehicleSpec], auvs: int | None, file: str | None) -> list[VehicleSpec]:
+    """Apply ``auvs`` to a fleet: the default fleet if there is none, else a prefix of it."""
+    if auvs is None:
+        return vehicles
+    n = _check_auvs(auvs)
+    if not vehicles:
+        return default_fleet(n)
+    if n > len(vehicles):
+        raise ScenarioError(f"asked for {n} vehicles but the scenario defines only {len(vehicles)}",
+                            file=file, key="auvs")
+    return list(vehicles[:n])
+
+
+# ---------------------------------------------------------------------------
+# Command-line options
+
+
+def scenario_from_options(vignette: str | None = None, plan: str | os.PathLike | None = None,
+                          auvs: int | None = None, comms: float | None = None, system: str | None = None,
+                          seed: int | None = None, base: Scenario | str | os.PathLike | None = None) -> Scenario:
+    """A scenario from ``delphis simulate`` flags, applied over ``base`` (a Scenario or a file).
+
+    ``comms`` is the thesis's communication success rate: it selects the
+    blackout model with that rate, keeping the base's maximum blackout. A
+    ``vignette`` or ``plan`` replaces the base's mission (keeping its origin).
+    ``auvs`` picks the default fleet when the base has none, else the base's
+    first ``auvs`` vehicles.
+    """
+    if base is None:
+        s = Scenario()
+    elif isinstance(base, Scenario):
+        s = base
+    else:
+        s = load_scenario(base)
+    if vignette is not None and plan is not None:
+        raise ScenarioError("give either a vignette or a plan file, not both", key="plan")
+    mission = s.mission
+    if vignette is not None:
+        if vignette not in VIGNETTES:
+            close = difflib.get_close_matches(str(vignette), VIGNETTES, n=1)
+            hint = f"did you mean '{close[0]}'?" if close else f"choose one of {', '.join(VIGNETTES)}"
+            raise ScenarioError(f"unknown vignette {vignette!r}; {hint}", key="vignette")
+        if vignette != mission.vignette:
+            mission = MissionSpec(vignette=vignette, lock_search=mission.lock_search, origin=mission.origin)
+    if plan is not None:
+        path = _resolve_plan(str(plan), Path.cwd())
+        if not path.is_file():
+            raise ScenarioError(f"plan file not found: {path}", key="plan")
+        mission = MissionSpec(vignette=None, plan=str(path), origin=mission.origin)
+    channel = s.channel
+    if comms is not None:
+        if isinstance(comms, bool) or not isinstance(comms, (int, float)) or not 0.0 <= comms <= 1.0:
+            raise ScenarioError(f"the communication success rate must be from 0 to 1, got {comms!r}",
+                                key="comms")
+        channel = ChannelSpec(model="blackout", success=float(comms), max_blackout_s=channel.max_blackout_s)
+    if system is not None and (not isinstance(system, str) or not system.strip()):
+        raise ScenarioError(f"must name a system, got {system!r}", key="system")
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED):
+        raise ScenarioError(f"must be a whole number from 0 to {MAX_SEED}, got {seed!r}", key="seed")
+    vehicles = _fleet(s.vehicles, auvs, s.source) or default_fleet(DEFAULT_AUVS)
+    return replace(s, mission=mission, channel=channel, vehicles=vehicles,
+                   system=s.system if system is None else system, seed=s.seed if seed is None else seed)
+
+
+# ---------------------------------------------------------------------------
+# Writing
+
+
+_STRING_ESCAPE = re.compile(r'["\\\x00-\x1f\x7f]')
+_ESCAPES = {'"': '\\"', "\\": "\\\\", "\n": "\\n", "\t": "\\t", "\r": "\\r"}
+
+
+def _toml(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, str):
+        return '"' + _STRING_ESCAPE.sub(lambda m: _ESCAPES.get(m.group(), f"\\u{ord(m.group()):04x}"), value) + '"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
+    raise TypeError(f"cannot write {value!r} to TOML")
+
+
+def dump_scenario(s: Scenario) -> str:
+    """The scenario as TOML that :func:`loads_scenario` reads back to an equal Scenario."""
+    out = [f"seed = {_toml(s.seed)}", f"time_limit_s = {_toml(float(s.time_limit_s))}",
+           f"system = {_toml(s.system)}", f"codec = {_toml(s.codec)}"]
+    if s.targets is not None and not s.targets:
+        out.append("target = []")
+
+    def section(header: str, pairs: list[tuple[str, Any]]) -> None:
+        out.append("")
+        out.append(header)
+        out.extend(f"{k} = {_toml(v)}" for k, v in pairs if v is not None)
+
+    m = s.mission
+    if m.plan is not None:  # a plan file wins, as it does when the mission is built
+        pairs: list[tuple[str, Any]] = [("plan", m.plan)]
+    else:
+        pairs = [("vignette", m.vignette), ("legs", m.legs), ("leg_length_m", m.leg_length_m),
+                 ("spacing_m", m.spacing_m), ("lock_search", m.lock_search)]
+    pairs.append(("origin", m.origin))
+    section("[mission]", pairs)
+    section("[sensor]", [("detection_radius_m", s.sensor.detection_radius_m),
+                         ("position_noise_m", float(s.sensor.position_noise_m))])
+    section("[channel]", [("model", s.channel.model), ("success", float(s.channel.success)),
+                          ("max_blackout_s", float(s.channel.max_blackout_s))])
+    for v in s.vehicles:
+        section("[[vehicle]]", [
+            ("id", v.id), ("name", v.name), ("type", v.type), ("speed_mps", float(v.speed_mps)),
+            ("payloads", list(v.payloads)), ("broadcast_interval_s", float(v.broadcast_interval_s)),
+            ("start_delay_s", float(v.start_delay_s)), ("start", [float(c) for c in v.start]),
+            ("endurance_s", float(v.endurance_s)), ("turn_rate_dps", float(v.turn_rate_dps)),
+            ("accel_mps2", float(v.accel_mps2)),
+        ])
+    for x, y, z in s.targets or ():
+        section("[[target]]", [("x", float(x)), ("y", float(y)), ("z", float(z))])
+    return "\n".join(out) + "\n"

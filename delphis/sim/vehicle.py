@@ -1,0 +1,212 @@
+"""Kinematic vehicle model standing in for the thesis's AUV dynamic model (6.4.1).
+
+The executive only needs a vehicle that goes where it is told at a believable
+pace, turns and accelerates within limits, and runs out of battery; it does not
+need hydrodynamics. :class:`SimVehicle` is a unicycle with a turn-rate limit
+and an acceleration limit, driven through the same :class:`VehiclePort`
+commands a real autopilot adapter receives.
+
+Headings are nautical: 0 degrees is north (+y), 90 is east (+x).
+
+The model is stepped thousands of times per simulated mission, so ``step``
+uses plain floats and ``math`` and allocates only its return tuple.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from delphis.agent.ports import NavFix
+
+_TWO_PI = 2.0 * math.pi
+_CREEP_MPS = 0.02
+
+IDLE, GOTO, HOLD, STOPPED = "idle", "goto", "hold", "stopped"
+
+
+@dataclass
+class VehicleParams:
+    """Performance limits of one vehicle (defaults: a slow, hover-capable intervention AUV)."""
+
+    speed_mps: float = 0.5
+    max_turn_rate_dps: float = 30.0
+    max_accel_mps2: float = 0.2
+    endurance_s: float = 7200.0
+    depth_rate_mps: float = 0.3
+
+    def __post_init__(self) -> None:
+        for name in ("speed_mps", "max_turn_rate_dps", "max_accel_mps2", "endurance_s", "depth_rate_mps"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and 0.0 < value < math.inf):
+                raise ValueError(f"VehicleParams.{name} must be a positive number, got {value!r}")
+
+
+class SimVehicle:
+    """A simulated vehicle implementing the :class:`~delphis.agent.ports.VehiclePort` commands.
+
+    ``goto`` steers toward a point. The commanded speed (capped at the
+    vehicle's top speed) is reduced when the goal is off the bow, when the turn
+    needed would not fit inside the remaining distance, and when the vehicle
+    must brake to stop inside the tolerance circle. Together these guarantee
+    that the vehicle enters every tolerance circle and never orbits a waypoint,
+    whatever its starting heading and speed. After arriving it comes to rest
+    inside the circle until the next command.
+    """
+
+    __slots__ = (
+        "params", "x", "y", "z", "_h", "speed_mps", "elapsed_s", "distance_m",
+        "exhausted", "stopped", "payloads_on", "mode",
+        "goal_x", "goal_y", "goal_z", "goal_speed", "tolerance_m",
+        "_omega", "_accel", "_zrate", "_endurance",
+    )
+
+    def __init__(self, x: float = 0.0, y: float = 0.0, z: float = 0.0, heading_deg: float = 0.0,
+                 params: VehicleParams | None = None):
+        self.params = params = params or VehicleParams()
+        self.x, self.y, self.z = float(x), float(y), float(z)
+        self._h = math.radians(heading_deg) % _TWO_PI
+        self.speed_mps = 0.0
+        self.elapsed_s = 0.0
+        self.distance_m = 0.0
+        self.exhausted = False
+        self.stopped = False
+        self.payloads_on: set[str] = set()
+        self.mode = IDLE
+        self.goal_x = self.goal_y = self.goal_z = 0.0
+        self.goal_speed = 0.0
+        self.tolerance_m = 0.0
+        self._omega = math.radians(params.max_turn_rate_dps)
+        self._accel = float(params.max_accel_mps2)
+        self._zrate = float(params.depth_rate_mps)
+        self._endurance = float(params.endurance_s)
+
+    # -- state ---------------------------------------------------------------
+
+    @property
+    def heading_deg(self) -> float:
+        return math.degrees(self._h)
+
+    @heading_deg.setter
+    def heading_deg(self, value: float) -> None:
+        self._h = math.radians(value) % _TWO_PI
+
+    @property
+    def battery_fraction(self) -> float:
+        return max(0.0, 1.0 - self.elapsed_s / self._endurance)
+
+    @property
+    def arrived(self) -> bool:
+        """True while a goto goal's tolerance circle (horizontal) contains the vehicle."""
+        if self.mode != GOTO:
+            return False
+        return math.hypot(self.goal_x - self.x, self.goal_y - self.y) <= self.tolerance_m
+
+    def nav_fix(self, t: float) -> NavFix:
+        return NavFix(t=t, x=self.x, y=self.y, z=self.z, heading_deg=math.degrees(self._h),
+                      speed_mps=self.speed_mps, battery_fraction=self.battery_fraction)
+
+    # -- VehiclePort ---------------------------------------------------------
+
+    def goto(self, x: float, y: float, z: float, speed_mps: float, tolerance_m: float) -> None:
+        """Steer toward (x, y, z); a speed of 0 or above the top speed means the top speed."""
+        if self.stopped or self.exhausted:
+            return
+        top = self.params.speed_mps
+        self.mode = GOTO
+        self.goal_x, self.goal_y, self.goal_z = float(x), float(y), float(z)
+        self.goal_speed = top if not 0.0 < speed_mps < top else float(speed_mps)
+        self.tolerance_m = max(0.0, float(tolerance_m))
+
+    def hold(self) -> None:
+        """Station keeping: slow to a stop where it is (the battery keeps draining)."""
+        if self.stopped or self.exhausted:
+            return
+        self.mode = HOLD
+
+    def payload(self, name: str, on: bool) -> None:
+        if self.stopped or self.exhausted:
+            return
+        if on:
+            self.payloads_on.add(name)
+        else:
+            self.payloads_on.discard(name)
+
+    def stop(self) -> None:
+        """End of mission: the vehicle stops where it is, powers its payloads down and stops draining."""
+        self.stopped = True
+        self.mode = STOPPED
+        self.speed_mps = 0.0
+        self.payloads_on.clear()
+
+    # -- dynamics ------------------------------------------------------------
+
+    def step(self, dt: float) -> tuple[float, float, float, float]:
+        """Advance ``dt`` seconds; returns the horizontal segment travelled ``(x0, y0, x1, y1)``."""
+        x0 = self.x
+        y0 = self.y
+        if self.stopped or self.exhausted or dt <= 0.0:
+            return x0, y0, x0, y0
+        left = self._endurance - self.elapsed_s
+        if dt >= left:
+            dt = left
+            self.exhausted = True
+        self.elapsed_s += dt
+
+        v = self.speed_mps
+        dv = self._accel * dt
+        h = self._h
+        if self.mode == GOTO:
+            gx = self.goal_x - x0
+            gy = self.goal_y - y0
+            d = math.hypot(gx, gy)
+            tol = self.tolerance_m
+            if d > 1e-9 and d > 0.5 * tol:
+                err = (math.atan2(gx, gy) - h + math.pi) % _TWO_PI - math.pi
+                turn = self._omega * dt
+                applied = turn if err > turn else (-turn if err < -turn else err)
+                h = (h + applied) % _TWO_PI
+                self._h = h
+                err -= applied
+                cos_e = math.cos(err)
+                target = self.goal_speed * cos_e if cos_e > 0.0 else 0.0
+                sin_e = abs(math.sin(err))
+                # Pursuit closes the bearing error only while v*sin(e)/d < omega; keep a 2x margin.
+                if sin_e > 1e-9:
+                    turnable = 0.5 * self._omega * d / sin_e
+                    if turnable < target:
+                        target = turnable
+                # Able to stop halfway into the tolerance circle.
+                brake = math.sqrt(2.0 * self._accel * (d - 0.5 * tol))
+                if brake < target:
+                    target = brake
+                # The brake profile tends to zero speed; creep covers the last centimetres.
+                if target < _CREEP_MPS and cos_e > 0.9:
+                    target = _CREEP_MPS if _CREEP_MPS < self.goal_speed else self.goal_speed
+            else:
+                target = 0.0
+            if v < target:
+                v = v + dv if v + dv < target else target
+            else:
+                v = v - dv if v - dv > target else target
+            gz = self.goal_z - self.z
+            dz = self._zrate * dt
+            self.z += gz if -dz <= gz <= dz else (dz if gz > 0.0 else -dz)
+        else:
+            v = v - dv if v > dv else 0.0
+
+        if self.exhausted:
+            self.speed_mps = 0.0
+            self.mode = STOPPED
+            self.payloads_on.clear()
+        else:
+            self.speed_mps = v
+        if v <= 0.0:
+            return x0, y0, x0, y0
+        step = v * dt
+        x1 = x0 + step * math.sin(h)
+        y1 = y0 + step * math.cos(h)
+        self.x = x1
+        self.y = y1
+        self.distance_m += step
+        return x0, y0, x1, y1

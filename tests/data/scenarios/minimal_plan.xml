@@ -1,0 +1,2 @@
+<!-- placeholder plan file: the scenario loader only checks that it exists -->
+<plan/>
