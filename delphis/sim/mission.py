@@ -23,7 +23,7 @@ class Mission:
     # A finished investigation counts for the world target within this distance.
     target_match_radius_m: float = 4.0
 
-    def check_fleet(self, fleet) -> None:
+    def check_fleet(self, fleet, source: str | None = None) -> None:
         carried = set()
         for spec in fleet:
             carried |= set(spec.payloads)
@@ -35,7 +35,7 @@ class Mission:
             if missing:
                 raise ScenarioError(
                     f"goal '{name}' needs payload(s) {', '.join(sorted(missing))} that no vehicle carries; "
-                    f"add it to a [[vehicle]] payloads list")
+                    f"add it to a [[vehicle]] payloads list", file=source, key="vehicle.payloads")
 
     def codec(self, name: str, fleet) -> "FrameRelay | None":
         """None passes reports as objects (the fast default); ``frame32`` sends real 32-byte frames."""

@@ -81,7 +81,7 @@ class Simulation:
         fleet = self.system.fleet(list(scenario.vehicles))
         if not fleet:
             raise ScenarioError(f"{scenario.source or 'scenario'}: the fleet is empty")
-        self.mission.check_fleet(fleet)
+        self.mission.check_fleet(fleet, scenario.source)
         self.codec = self.mission.codec(scenario.codec, fleet)
         self.crafts: dict[int, _Craft] = {}
         # Every controller mutates its own plan (targets are inserted); unpickling is a fast deep copy.
