@@ -15,7 +15,9 @@ class Located:
     """Mixin giving an error a source location ``file:line:col``."""
 
     def location(self) -> str:
+        """``file:line:col``, or just ``file`` when the problem has no single line."""
         file = getattr(self, "file", None) or "<input>"
-        line = getattr(self, "line", None) or 0
-        col = getattr(self, "col", None) or 0
-        return f"{file}:{line}:{col}"
+        line = getattr(self, "line", None)
+        if not line:
+            return file
+        return f"{file}:{line}:{getattr(self, 'col', None) or 1}"
