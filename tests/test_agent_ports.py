@@ -61,19 +61,20 @@ def test_an_agent_driven_by_hand_through_its_ports():
     agent = Agent(AgentConfig(auv=7, broadcast_interval_s=2.0), plan(), clock, pilot, modem, log)
     agent.on_nav(NavFix(0.0, 0.0, 0.0))
     agent.start()
-    clock.run(until=2.5)
+    clock.run(until=4.5)
     assert agent.state == IN_PROGRESS and agent.goal == "W0"
     assert pilot.commands == [("goto", 0.0, 10.0)]
-    assert len(modem.sent) == 2 and modem.sent[0].auv == 7 and modem.sent[-1].current_goal == "W0"
-    agent.on_nav(NavFix(3.0, 0.2, 9.5))  # arrived within tolerance
+    # Beacons at 0, 2 and 4 s; the first decision waited for the second (one listening period).
+    assert [r.current_goal for r in modem.sent] == [None, None, "W0"] and modem.sent[0].auv == 7
+    agent.on_nav(NavFix(4.6, 0.2, 9.5))  # arrived within tolerance
     assert pilot.commands[-1] == ("goto", 10.0, 10.0)
     # A detection appears: a higher-priority investigation pre-empts W1.
-    agent.on_detection(Detection(3.5, 6.0, 10.0))
+    agent.on_detection(Detection(4.7, 6.0, 10.0))
     assert agent.goal == "Target 7.1" and pilot.commands[-1] == ("goto", 6.0, 10.0)
     assert [e["reason"] for e in log.of("abort")] == ["better goal Target 7.1"]
     agent.on_nav(NavFix(5.0, 6.0, 10.2))
     assert pilot.commands[-1] == ("hold",)  # investigating takes a hold of 4 s
-    clock.run(until=9.5)
+    clock.run(until=9.6)
     assert "Target 7.1" in agent.board.completed()
     assert agent.goal == "W1"
     # A peer reports W1 done: the monitor drops it and, with nothing left, the agent is finished.

@@ -89,3 +89,18 @@ def test_demo_writes_log_events_and_picture(tmp_path):
     png = out / "demo-tracks.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
     assert "Mission Accomplished" in (out / "demo.log").read_text()
+
+
+@pytest.mark.parametrize("system", ["delphis", "prediction-failure"])
+def test_recording_a_run_does_not_change_it(system):
+    # With a log the control loop ticks every grid point (to show predicted positions move);
+    # without one it skips idle stretches. The decisions, and so the metrics, must not differ.
+    for seed in range(6):
+        for comms in (0.9, 0.4, 0.1):
+            scenario = scenario_from_options(vignette="mcm", auvs=4, comms=comms, seed=seed, system=system)
+            quiet = simulate(scenario)
+            logged = simulate(scenario, log=EventLog(keep=True))
+            for s in (quiet, logged):
+                s.pop("wall_s")
+                s.pop("events")
+            assert quiet == logged, (seed, comms)

@@ -28,6 +28,8 @@ from delphis.board.board import Board, BoardError, Provenance, Status
 from delphis.comms.report import StatusReport
 from delphis.plan.model import Hold, Investigate, PayloadSwitch, Plan, Target
 
+TICK_PRIORITY = 1  # among events due at the same time, the control loop's tick runs last
+
 IN_PROGRESS, FINISHED, BREAK, HOLDING, ACCOMPLISHED = (
     "IN_PROGRESS", "FINISHED", "BREAK", "HOLDING", "ACCOMPLISHED")
 
@@ -62,11 +64,15 @@ class Agent:
         self._holding_since: float | None = None
         self._target_seq = 0
         self._idle_key = None
+        self._tick_origin = 0.0
+        self._tick_k = 0
+        self._ticked_k = -1
         self._history_cache = None
         self._beacon_timer = None
         self._tick_timer = None
         self.running = False
         self.auv_monitor = AuvMonitor(self)
+        self.board.on_change = self._board_changed
         self.mission_monitor = MissionMonitor(self)
         if journal is not None:
             self._restore(journal.replay())
@@ -83,7 +89,10 @@ class Agent:
         if listen is None:
             listen = self.config.broadcast_interval_s
         self._beacon_timer = self.clock.call_later(0.0, self._beacon)
-        self._tick_timer = self.clock.call_later(listen, self._tick)
+        self._tick_origin = self.started_at + listen
+        self._tick_k = 0
+        self._ticked_k = -1
+        self._tick_timer = self.clock.call_later(listen, self._tick, priority=TICK_PRIORITY)
 
     def stop(self) -> None:
         self.running = False
@@ -191,6 +200,8 @@ class Agent:
         if self.config.monitor:
             self.mission_monitor.check_conflict(report, current)
         self._reconsider()
+        if self.config.prediction and self.state != ACCOMPLISHED:
+            self._schedule_tick()  # the peer's silence deadline moved
 
     # -- beacon and tick -----------------------------------------------------------
 
@@ -226,6 +237,8 @@ class Agent:
     def _tick(self) -> None:
         if not self.running:
             return
+        self._ticked_k = self._tick_k
+        self._tick_timer = None
         if self.state != ACCOMPLISHED:
             if self.config.prediction:
                 self.auv_monitor.predict()
@@ -233,12 +246,52 @@ class Agent:
                 self.mission_monitor.check_better_goal()
             if self.state != IN_PROGRESS:
                 self._decide()
-        self._tick_timer = self.clock.call_later(self.config.tick_s, self._tick)
+        if self.state != ACCOMPLISHED:
+            self._schedule_tick()
+
+    # The control loop ticks on a fixed grid (start + listen + k * tick_s). When nothing in
+    # it is due, whole stretches of the grid are skipped: the next tick is the first grid
+    # point at or after the earliest moment something can change without an event arriving
+    # (a peer falling silent, a predicted step ending). A board change while predicting wakes
+    # it at the next grid point. State therefore changes at exactly the same times as when
+    # ticking every grid point, which the agent does while it is logging (so that the log
+    # can show predicted positions move), when constraints make time itself matter, and
+    # while it waits for its first navigation fix.
+
+    def _board_changed(self) -> None:
+        # Predictions are computed from the board: a change may alter what a silent peer does next.
+        if self.running and self.config.prediction and self.state != ACCOMPLISHED \
+                and self.auv_monitor.predicting():
+            self._schedule_tick(soon=True)
+
+    def _first_allowed_k(self, now: float) -> int:
+        """The earliest grid point not yet ticked that is not in the past."""
+        k = math.ceil((now - self._tick_origin) / self.config.tick_s - 1e-9)
+        return max(k, self._ticked_k + 1)
+
+    def _schedule_tick(self, soon: bool = False) -> None:
+        now = self.clock.now()
+        k = self._first_allowed_k(now)
+        if not (soon or self.log.enabled or self.board.time_dependent or not self.has_fix):
+            due = self.auv_monitor.next_due() if self.config.prediction else math.inf
+            if due == math.inf:
+                return
+            k = max(k, math.ceil((due - self._tick_origin) / self.config.tick_s - 1e-9))
+        if self._tick_timer is not None:
+            if self._tick_k <= k:
+                return
+            self._tick_timer.cancel()
+        self._tick_k = k
+        at = self._tick_origin + k * self.config.tick_s
+        # Ticks run after everything else due at the same moment (fixes, reports, beacons,
+        # hold timers), whenever they were scheduled: that keeps skipping ticks invisible.
+        self._tick_timer = self.clock.call_later(max(0.0, at - now), self._tick, priority=TICK_PRIORITY)
 
     def _reconsider(self) -> None:
         """Something changed on the board: re-decide if idle, or let the monitor look."""
         if self.state == ACCOMPLISHED:
             return
+
         if self.state == IN_PROGRESS:
             if self.config.monitor:
                 self.mission_monitor.check_better_goal()

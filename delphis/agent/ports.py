@@ -22,7 +22,9 @@ class Clock(Protocol):
 
     def now(self) -> float: ...
 
-    def call_later(self, delay_s: float, callback: Callable[[], None]) -> Timer: ...
+    def call_later(self, delay_s: float, callback: Callable[[], None], priority: int = 0) -> Timer:
+        """Run ``callback`` after ``delay_s``; among callbacks due at the same time, lower
+        ``priority`` runs first, then the earlier scheduled."""
 
 
 class VehiclePort(Protocol):

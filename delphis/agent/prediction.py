@@ -28,6 +28,24 @@ class AuvMonitor:
     def __init__(self, agent: "Agent"):
         self.agent = agent
 
+    def predicting(self) -> bool:
+        return any(rec.predicting for rec in self.agent.fleet.peers.values())
+
+    def next_due(self) -> float:
+        """The earliest time a prediction can change with no report arriving (inf: none)."""
+        threshold = self.agent.config.silence_threshold_s
+        version = self.agent.board.version
+        due = math.inf
+        for rec in self.agent.fleet.peers.values():
+            if rec.last_report is None:
+                continue
+            if rec.predicting and rec.pred_version != version:
+                return self.agent.clock.now()  # the board moved since this estimate: look again
+            t = rec.pred_until if rec.predicting else rec.last_heard + threshold
+            if t < due:
+                due = t
+        return due
+
     def predict(self) -> None:
         agent = self.agent
         now = agent.clock.now()
@@ -71,7 +89,8 @@ class AuvMonitor:
         plan = agent.plan
         factor = agent.config.prediction_speed_factor
         speed = max(rec.speed_mps, 0.05) * factor
-        from_x, from_y = rec.pred_x, rec.pred_y
+        # The viewer draws the prediction line from the peer's last reported position.
+        from_x, from_y = rec.last_report.x, rec.last_report.y
         logging = agent.log.enabled
         for _ in range(MAX_STEPS_PER_TICK):
             goal = rec.pred_goal

@@ -107,6 +107,7 @@ class Board:
         self.ready_leaves: set[str] = set()
         # Bumped on every change a decision could depend on, so callers can skip re-deciding.
         self.version = 0
+        self.on_change = None  # called after every such change (the agent uses it to wake up)
         self._constrained = False
         self._predicted = 0  # how many done facts are predictions
         self._available: tuple[int, list[str]] | None = None
@@ -218,6 +219,11 @@ class Board:
 
     # -- posting facts ---------------------------------------------------------
 
+    def _changed(self) -> None:
+        self.version += 1
+        if self.on_change is not None:
+            self.on_change()
+
     def post_done(self, name: str, status: Status) -> bool:
         """Record that the operation of goal ``name`` is done. Returns True if any goal state changed."""
         if name not in self.plan:
@@ -232,7 +238,7 @@ class Board:
         self.done[name] = status
         if status.provenance is Provenance.PREDICTED:
             self._predicted += 1
-        self.version += 1
+        self._changed()
         changed_c, changed_d = self._refresh([name], [name])
         return bool(changed_c or changed_d)
 
@@ -241,7 +247,7 @@ class Board:
         if message in self.messages:
             return False
         self.messages.add(message)
-        self.version += 1
+        self._changed()
         seeds = self._msg_rev.get(message, ())
         changed_c, changed_d = self._refresh(seeds, self._dep_msg_rev.get(message, ()))
         return bool(changed_c or changed_d)
@@ -261,7 +267,7 @@ class Board:
                 continue
             if self.done.pop(n).provenance is Provenance.PREDICTED:
                 self._predicted -= 1
-            self.version += 1
+            self._changed()
             removed.append(n)
             _, changed_d = self._refresh([n], [n])
             for d in sorted(changed_d, key=self.plan.goal_id):
@@ -304,7 +310,7 @@ class Board:
                 self.target_alias[key] = name
                 return name, False
         goal = self.plan.insert_target(target)
-        self.version += 1
+        self._changed()
         self.target_alias[key] = goal.name
         self.targets[goal.name] = target
         self._index_goal(goal)
@@ -334,7 +340,7 @@ class Board:
     def set_current(self, auv: int, name: str | None) -> None:
         if self.current.get(auv) == name:
             return
-        self.version += 1
+        self._changed()
         if name is None:
             del self.current[auv]
         else:
