@@ -60,6 +60,7 @@ class Agent:
         self.started_at: float | None = None
         self.odometer = 0.0
         self._last_fix: NavFix | None = None
+        self._target: tuple[float, float, float] | None = None  # (x, y, tolerance) being driven to
         self._hold_timer = None
         self._holding_since: float | None = None
         self._target_seq = 0
@@ -127,14 +128,17 @@ class Agent:
     # -- handlers ----------------------------------------------------------------
 
     def on_nav(self, fix: NavFix) -> None:
-        if self._last_fix is not None:
-            self.odometer += math.hypot(fix.x - self._last_fix.x, fix.y - self._last_fix.y)
+        last = self._last_fix
+        if last is not None:
+            self.odometer += math.hypot(fix.x - last.x, fix.y - last.y)
         self._last_fix = fix
         self.x, self.y, self.z = fix.x, fix.y, fix.z
         self.heading = fix.heading_deg
         self.battery = fix.battery_fraction
         self.has_fix = True
-        if self.state == IN_PROGRESS and self._hold_timer is None:
+        target = self._target
+        if target is not None and self._hold_timer is None \
+                and math.hypot(fix.x - target[0], fix.y - target[1]) <= target[2]:
             self._check_arrival()
 
     def on_detection(self, det: Detection) -> None:
@@ -340,6 +344,7 @@ class Agent:
             return
         speed = getattr(op, "speed_mps", None) or self.config.speed_mps
         self.vehicle.goto(loc[0], loc[1], loc[2], speed, op.tolerance_m)
+        self._target = (loc[0], loc[1], op.tolerance_m)
         self._check_arrival()
 
     def _check_arrival(self) -> None:
@@ -348,6 +353,7 @@ class Agent:
         if loc is None:
             return
         if math.hypot(self.x - loc[0], self.y - loc[1]) <= op.tolerance_m:
+            self._target = None
             if isinstance(op, (Hold, Investigate)) and op.duration_s > 0:
                 self.vehicle.hold()
                 self._start_hold(op)
@@ -378,6 +384,7 @@ class Agent:
         if self.on_finish is not None:
             self.on_finish(self.auv, goal, now)
         self.goal = None
+        self._target = None
         self.board.set_current(self.auv, None)
         self.state = FINISHED
         self._decide()
@@ -391,6 +398,7 @@ class Agent:
             self._hold_timer.cancel()
             self._hold_timer = None
         self.goal = None
+        self._target = None
         self.board.set_current(self.auv, None)
         self.state = BREAK
 
@@ -400,6 +408,7 @@ class Agent:
     def _accomplish(self) -> None:
         self.state = ACCOMPLISHED
         self.goal = None
+        self._target = None
         self.board.set_current(self.auv, None)
         self.vehicle.stop()
         self._emit("accomplished")

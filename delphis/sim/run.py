@@ -153,6 +153,7 @@ class Simulation:
         if log_pos:
             self._next_pos = now + self.pos_interval_s
             self._log_blackouts(now)
+        check = self.sensor.check
         for craft in self.crafts.values():
             if not craft.started or craft.stopped_at is not None:
                 continue
@@ -162,16 +163,17 @@ class Simulation:
             if v.exhausted:
                 self._stop(craft, "battery_exhausted")
                 continue
-            for det in self.sensor.check(craft.spec.id, x0, y0, x1, y1, now):
-                self.truth.detected(det.x, det.y)
-                ctl.on_detection(det)
-            ctl.on_nav(NavFix(now, v.x, v.y, v.z, v.heading_deg, v.speed_mps, v.battery_fraction))
+            if x0 != x1 or y0 != y1:
+                for det in check(craft.spec.id, x0, y0, x1, y1, now):
+                    self.truth.detected(det.x, det.y)
+                    ctl.on_detection(det)
+            ctl.on_nav(NavFix(now, x1, y1, v.z, v.heading_deg, v.speed_mps, v.battery_fraction))
             if log_pos:
                 self.log.emit(now, craft.spec.id, "pos", x=v.x, y=v.y, z=v.z, heading=v.heading_deg,
                               speed=v.speed_mps, battery=v.battery_fraction)
-            if ctl.accomplished and craft.stopped_at is None:
+            if ctl.accomplished:
                 self._stop(craft, "accomplished")
-        if all(c.stopped_at is not None for c in self.crafts.values()):
+        if self._running == 0:
             return
         self.kernel.call_later(PHYSICS_DT_S, self._physics, priority=PRIO_PHYSICS)
 
