@@ -104,3 +104,47 @@ def test_recording_a_run_does_not_change_it(system):
                 s.pop("wall_s")
                 s.pop("events")
             assert quiet == logged, (seed, comms)
+
+
+def test_one_physical_target_reported_by_several_vehicles_is_one_goal():
+    from dataclasses import replace
+
+    from delphis.sim.run import Simulation
+
+    scenario = scenario_from_options(vignette="pipeline", auvs=3, comms=1.0, seed=8)
+    scenario = replace(scenario, sensor=replace(scenario.sensor, position_noise_m=0.8))
+    sim = Simulation(scenario)
+    summary = sim.run()
+    assert summary["targets_found"] == summary["targets_total"] == 3
+    detections = sum(len(sim.sensor.reported(auv)) for auv in sim.crafts)
+    assert detections > 3  # the 15 m sensor sees each target from several tracks
+    for craft in sim.crafts.values():
+        board = craft.controller.board
+        assert len(board.targets) == 3, sorted(board.targets)
+        assert len(board.target_alias) >= len(board.targets)
+    assert summary["goals_redundant"] == 0
+
+
+def test_a_vehicle_whose_battery_runs_out_stops_and_is_logged():
+    from dataclasses import replace
+
+    scenario = scenario_from_options(vignette="mcm", auvs=2, comms=1.0, seed=1)
+    short = replace(scenario.vehicles[1], endurance_s=60.0)
+    scenario = replace(scenario, vehicles=[scenario.vehicles[0], short])
+    log = EventLog(keep=True)
+    s = simulate(scenario, log=log)
+    assert s["battery_exhausted"] == 1 and not s["completed"]
+    assert [e["auv"] for e in log.of("battery_exhausted")] == [2]
+    assert log.of("battery_exhausted")[0]["t"] == pytest.approx(60.0, abs=1.0)
+    assert s["vehicles"][1]["stop"] == "battery_exhausted"
+    # The survivor predicts, then learns nothing more from the dead vehicle, and finishes alone.
+    assert s["vehicles"][0]["stop"] == "accomplished"
+
+
+def test_the_time_limit_stops_every_vehicle():
+    from dataclasses import replace
+
+    scenario = replace(scenario_from_options(vignette="mcm", auvs=1, seed=1), time_limit_s=100.0)
+    s = simulate(scenario)
+    assert s["mission_time_s"] == 100.0 and not s["completed"] and s["goals_missed"] > 0
+    assert s["vehicles"][0]["stop"] == "time_limit"

@@ -43,6 +43,7 @@ class ControllerContext:
     log: object
     on_finish: Callable[[int, str, float], None] | None = None
     journal: object = None
+    merge_radius_m: float = 3.0  # target reports closer than this are one target
 
 
 class System(Protocol):
@@ -76,7 +77,7 @@ class DelphisSystem:
         return list(vehicles)
 
     def controller(self, ctx: ControllerContext):
-        cfg = variant(agent_config(ctx.spec), self.name)
+        cfg = variant(agent_config(ctx.spec, merge_radius_m=ctx.merge_radius_m), self.name)
         return AgentController(cfg, ctx.plan, ctx.clock, ctx.vehicle, ctx.acoustic, ctx.log,
                                journal=ctx.journal, on_finish=ctx.on_finish)
 

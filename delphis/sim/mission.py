@@ -120,4 +120,4 @@ def build_mission(scenario: Scenario) -> Mission:
     if radius <= 0:
         raise ScenarioError("sensor.detection_radius_m must be positive")
     return Mission(name=name, plan=plan, targets=targets, detection_radius_m=radius,
-                   target_match_radius_m=max(4.0, 3 * scenario.sensor.position_noise_m + 2.0))
+                   target_match_radius_m=max(4.0, scenario.sensor.merge_radius))

@@ -93,7 +93,8 @@ class Simulation:
             craft = _Craft(spec, vehicle)
             ctx = ControllerContext(spec=spec, fleet=fleet, plan=pickle.loads(blob),
                                     clock=self.kernel, vehicle=vehicle, acoustic=_Acoustic(self, spec.id),
-                                    log=log, on_finish=self._on_finish)
+                                    log=log, on_finish=self._on_finish,
+                                    merge_radius_m=scenario.sensor.merge_radius)
             craft.controller = self.system.controller(ctx)
             self.crafts[spec.id] = craft
         self.truth = GroundTruth([g.name for g in self.mission.plan.leaves() if not g.invalidated],

@@ -80,6 +80,15 @@ class SensorSpec:
 
     detection_radius_m: float | None = None
     position_noise_m: float = 0.0
+    # Reports of one target closer than this are merged; None: max(3 m, 5 x the noise), which
+    # covers the difference of two noisy fixes of one target 99.9 % of the time.
+    merge_radius_m: float | None = None
+
+    @property
+    def merge_radius(self) -> float:
+        if self.merge_radius_m is not None:
+            return self.merge_radius_m
+        return max(3.0, 5.0 * self.position_noise_m)
 
 
 @dataclass(frozen=True)
@@ -338,7 +347,7 @@ class _Reader:
 
 _TOP_KEYS = ("seed", "time_limit_s", "system", "codec", "mission", "sensor", "channel", "vehicle", "target")
 _MISSION_KEYS = ("vignette", "plan", "legs", "leg_length_m", "spacing_m", "lock_search", "origin")
-_SENSOR_KEYS = ("detection_radius_m", "position_noise_m")
+_SENSOR_KEYS = ("detection_radius_m", "position_noise_m", "merge_radius_m")
 _CHANNEL_KEYS = ("model", "success", "max_blackout_s")
 _VEHICLE_KEYS = ("id", "name", "type", "speed_mps", "payloads", "broadcast_interval_s", "start_delay_s",
                  "start", "endurance_s", "turn_rate_dps", "accel_mps2")
@@ -386,7 +395,8 @@ def loads_scenario(text: str, source: str | None = None, auvs: int | None = None
     sensor_t = reader.table(data, "sensor", _SENSOR_KEYS)
     sensor = SensorSpec(detection_radius_m=sensor_t.positive("detection_radius_m", None),
                         position_noise_m=sensor_t.number("position_noise_m", _DEFAULT.sensor.position_noise_m,
-                                                         low=0.0))
+                                                         low=0.0),
+                        merge_radius_m=sensor_t.positive("merge_radius_m", None))
 
     channel = _read_channel(reader.table(data, "channel", _CHANNEL_KEYS))
 
@@ -620,7 +630,8 @@ def dump_scenario(s: Scenario) -> str:
     pairs.append(("origin", m.origin))
     section("[mission]", pairs)
     section("[sensor]", [("detection_radius_m", s.sensor.detection_radius_m),
-                         ("position_noise_m", float(s.sensor.position_noise_m))])
+                         ("position_noise_m", float(s.sensor.position_noise_m)),
+                         ("merge_radius_m", s.sensor.merge_radius_m)])
     section("[channel]", [("model", s.channel.model), ("success", float(s.channel.success)),
                           ("max_blackout_s", float(s.channel.max_blackout_s))])
     for v in s.vehicles:
