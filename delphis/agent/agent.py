@@ -144,6 +144,8 @@ class Agent:
     def on_detection(self, det: Detection) -> None:
         if not self.running or self.state == ACCOMPLISHED:
             return
+        if self.board.find_target(det.x, det.y, self.config.merge_radius_m) is not None:
+            return  # a target already known (found by a peer, or seen again): nothing new
         self._target_seq += 1
         target = Target(self.auv, self._target_seq, det.x, det.y, det.z)
         name, new = self.board.learn_target(target, self.config.merge_radius_m)

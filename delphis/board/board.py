@@ -304,11 +304,10 @@ class Board:
         key = (target.auv, target.seq)
         if key in self.target_alias:
             return self.target_alias[key], False
-        for name in sorted(self.targets, key=self.plan.goal_id):
-            known = self.targets[name]
-            if distance_xy((known.x, known.y), (target.x, target.y)) <= merge_radius_m:
-                self.target_alias[key] = name
-                return name, False
+        known = self.find_target(target.x, target.y, merge_radius_m)
+        if known is not None:
+            self.target_alias[key] = known
+            return known, False
         goal = self.plan.insert_target(target)
         self._changed()
         self.target_alias[key] = goal.name
@@ -322,6 +321,14 @@ class Board:
         self._open[goal.name] = False
         self._refresh([goal.name, parent.name])
         return goal.name, True
+
+    def find_target(self, x: float, y: float, radius_m: float) -> str | None:
+        """The known target within ``radius_m`` of (x, y), first in plan order, if any."""
+        for name in sorted(self.targets, key=self.plan.goal_id):
+            known = self.targets[name]
+            if distance_xy((known.x, known.y), (x, y)) <= radius_m:
+                return name
+        return None
 
     def resolve(self, name: str) -> str:
         """Map a goal name that may be another vehicle's alias of a target to this board's name."""
