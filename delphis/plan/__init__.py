@@ -5,3 +5,6 @@ from delphis.plan.model import (  # noqa: F401
     Not, PayloadHealthy, PayloadSwitch, Plan, PlanError, Target, TimeWindow, Waypoint,
     WorldFacts, target_goal_name,
 )
+from delphis.plan.xml import Problem, dump_plan, load_plan, loads_plan, save_plan  # noqa: F401
+from delphis.plan.lint import check_plan, validate_file, validate_text  # noqa: F401
+from delphis.plan.vignettes import VIGNETTES, Vignette, build_vignette  # noqa: F401
