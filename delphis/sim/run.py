@@ -179,10 +179,16 @@ class Simulation:
         self.kernel.call_later(PHYSICS_DT_S, self._physics, priority=PRIO_PHYSICS)
 
     def _log_blackouts(self, now: float) -> None:
-        spans = self.channel.blackouts_until(now)
-        for start, end in spans[self._blackouts_logged:]:
+        """Log each fleet-wide blackout once it has begun, with its real end.
+
+        No blackout lasts longer than ``max_blackout_s``, so looking that far ahead gives
+        the true end of one in progress rather than one clipped at ``now``.
+        """
+        spans = self.channel.blackouts_until(now + self.scenario.channel.max_blackout_s)
+        while self._blackouts_logged < len(spans) and spans[self._blackouts_logged][0] <= now:
+            start, end = spans[self._blackouts_logged]
             self.log.emit(start, None, "blackout", until=end)
-        self._blackouts_logged = len(spans)
+            self._blackouts_logged += 1
 
     def _stop(self, craft: _Craft, reason: str) -> None:
         self._running -= 1

@@ -1,0 +1,94 @@
+"""``delphis view``: replay an event log, or follow a live fleet, in the web viewer."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import sys
+import webbrowser
+
+from delphis.viewer.server import ViewerServer
+from delphis.viewer.source import EventStore, LiveSource, ViewerError, load_replay
+
+DEFAULT_PORT = 8765
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "view", help="replay an event log, or follow a live fleet, in the web viewer",
+        description="Serve the mission viewer on a local web address and print it. "
+                    "Replays EVENTS (JSON Lines, as written by 'delphis simulate --events'), "
+                    "or with --live follows a running fleet on the LCM bus.")
+    p.add_argument("events", nargs="?", metavar="EVENTS", help="event log to replay (JSON Lines)")
+    p.add_argument("--live", action="store_true", help="follow a running fleet on the LCM bus")
+    p.add_argument("--lcm-url", metavar="URL", help="LCM provider URL for --live (default: LCM's own)")
+    p.add_argument("--follow", action="store_true",
+                   help="follow EVENTS as it grows (a simulation or journal still writing it)")
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=DEFAULT_PORT,
+                   help=f"port to listen on (default {DEFAULT_PORT}; 0 picks any free port)")
+    p.add_argument("--no-browser", action="store_true", help="do not open a web browser")
+    p.set_defaults(func=run)
+
+
+def _source(args: argparse.Namespace) -> tuple[EventStore, LiveSource | None]:
+    if args.live:
+        if args.events is not None:
+            raise ViewerError("give either an EVENTS file or --live, not both")
+        from delphis.viewer.live import lcm_events
+
+        source = lcm_events(args.lcm_url)
+        return EventStore(f"LCM {args.lcm_url or '(default URL)'}", live=True), source
+    if args.events is None:
+        raise ViewerError("delphis view needs an EVENTS file to replay, or --live")
+    if args.follow:
+        from delphis.viewer.live import follow_file
+        from pathlib import Path
+
+        if not Path(args.events).exists():
+            raise ViewerError(f"events file not found: {args.events}")
+        return EventStore(args.events, live=True), follow_file(args.events)
+    if args.lcm_url:
+        raise ViewerError("--lcm-url only applies with --live")
+    return load_replay(args.events), None
+
+
+def serve_replay(events, *, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
+                 open_browser: bool = True) -> int:
+    """Replay an event log in the viewer until Ctrl-C (what ``delphis simulate --view`` calls)."""
+    args = argparse.Namespace(events=str(events), live=False, lcm_url=None, follow=False, host=host,
+                              port=port, no_browser=not open_browser)
+    return run(args)
+
+
+def run(args: argparse.Namespace) -> int:
+    store, source = _source(args)
+    for problem in store.problems:
+        print(f"delphis: {problem}", file=sys.stderr)
+    try:
+        asyncio.run(_serve(store, source, args))
+    except KeyboardInterrupt:
+        print("delphis: viewer stopped", file=sys.stderr)
+    return 1 if any(p.level == "error" for p in store.problems) else 0
+
+
+async def _serve(store: EventStore, source: LiveSource | None, args: argparse.Namespace) -> int:
+    server = ViewerServer(store, source)
+    url = await server.start(args.host, args.port)
+    if source is None:
+        what = f"replaying {store.name} ({store.count} events)"
+    else:
+        what = f"following {store.name}"
+    print(f"DELPHIS viewer at {url} - {what}; press Ctrl-C to stop", flush=True)
+    if not args.no_browser:
+        webbrowser.open(url)
+    reported = len(store.problems)
+    try:
+        while True:
+            await asyncio.sleep(0.5)
+            for problem in store.problems[reported:]:
+                print(f"delphis: {problem}", file=sys.stderr, flush=True)
+            reported = len(store.problems)
+    finally:
+        await server.stop()
+    return 0

@@ -1,0 +1,34 @@
+"""Live sources for ``delphis view --live``: the LCM bus, or a file still being written.
+
+A live source is anything that yields event dicts over time (see
+:data:`delphis.viewer.source.LiveSource`). The LCM one is the only part of the
+viewer that knows about the bus, and it imports ``delphis.deploy`` only when
+it is used, so the viewer works on machines without LCM.
+"""
+
+from __future__ import annotations
+
+from typing import Iterable
+
+from delphis.viewer.source import ViewerError, follow_file
+
+__all__ = ["lcm_events", "follow_file"]
+
+
+def lcm_events(url: str | None = None) -> Iterable[dict]:
+    """The mission events a running fleet publishes on the LCM bus, as event dicts.
+
+    Contract with ``delphis.deploy``: ``delphis.deploy.events.subscribe(url)``
+    returns a (blocking) iterable of event dicts in the event-log vocabulary
+    (docs/events.md), starting with the run header if the publisher still has
+    it. The viewer drains it in a worker thread.
+    """
+    try:
+        from delphis.deploy import events as deploy_events  # lazily: LCM is optional for the viewer
+    except ImportError as exc:
+        raise ViewerError(f"live viewing needs the LCM event bridge (delphis.deploy.events), "
+                          f"which is not available here: {exc}") from None
+    subscribe = getattr(deploy_events, "subscribe", None)
+    if subscribe is None:
+        raise ViewerError("delphis.deploy.events has no subscribe(url) function for the viewer")
+    return subscribe(url)
