@@ -1,0 +1,245 @@
+"""``delphis agent``: one vehicle's mission executive as a process on the wall clock.
+
+The agent object is the very one the simulator runs (built by the scenario's
+system, :mod:`delphis.experiments.systems`); only its ports and clock differ.
+Navigation fixes, detections and delivered acoustic frames arrive on the bus
+thread and are posted into the real-time kernel, so the agent sees one call at
+a time, as in the simulator.
+
+The process ends
+
+- when the mission is accomplished, after ``linger`` (default 2) final
+  broadcasts, so that peers still working hear the final state: exit status 0;
+- on SIGTERM or SIGINT, status 0;
+- when its vehicle reports an empty battery (status 3) or the scenario's time
+  limit passes (status 4).
+
+With ``--journal`` everything the agent learns is journaled durably (see
+:mod:`delphis.deploy.journal`); started again with the same journal after a
+crash, it resumes where it was and says so in a ``restored`` event.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import pickle
+import time
+
+from delphis.deploy.bus import ACOMMS_RX, DETECT, FINISH, NAV, Bus, channel, utime
+from delphis.deploy.fleet import FleetSetup
+from delphis.deploy.journal import Journal, JournalError
+from delphis.deploy.lcmtypes import acoustic_frame_t, detection_t, finish_t, nav_fix_t
+from delphis.deploy.node import Node
+from delphis.deploy.ports import (BusAcousticPort, BusVehiclePort, FrameReceiver, ModemCodec, detection,
+                                  finite, nav_fix)
+from delphis.experiments.systems import ControllerContext
+
+EXIT_OK, EXIT_BATTERY, EXIT_TIME_LIMIT = 0, 3, 4
+DEFAULT_LINGER = 2
+
+
+class AgentProcess:
+    """Wires one agent to the bus inside a :class:`~delphis.deploy.node.Node`."""
+
+    def __init__(self, setup: FleetSetup, auv: int, node: Node, codec: str = "frame32",
+                 journal: Journal | None = None, linger: int = DEFAULT_LINGER):
+        self.setup = setup
+        self.spec = setup.vehicle(auv)
+        self.auv = auv
+        self.node = node
+        self.journal = journal
+        self.linger = max(1, int(linger))
+        self.codec = ModemCodec(codec, setup.mission.plan, setup.max_auv)
+        bus = node.bus
+        self.vehicle = BusVehiclePort(bus, auv, first_seq=(time.time_ns() // 1_000_000) % (1 << 31))
+        self.acoustic = BusAcousticPort(bus, auv, self.codec, node.clock, on_error=self._encode_error,
+                                        after_send=self._after_send)
+        self.receiver = FrameReceiver(auv, self.codec, self._frame_error)
+        self.controller = None
+        self.last_fix = None
+        self.start_due = False
+        self.started = False
+        self.final_broadcasts = 0
+        self.contacts_seen: set[int] = set()
+        self.reason: str | None = None
+        bus.subscribe(channel(NAV, auv), nav_fix_t, self._on_nav, self._bad_message)
+        bus.subscribe(channel(DETECT, auv), detection_t, self._on_detection, self._bad_message)
+        bus.subscribe(channel(ACOMMS_RX, auv), acoustic_frame_t, self._on_frame, self._bad_message)
+        node.on_signal(lambda signum: self.shutdown("signal"))
+
+    # -- bus thread: hand everything to the kernel ---------------------------------
+
+    def _on_nav(self, ch: str, m) -> None:
+        if m.auv == self.auv and finite(m.x, m.y, m.z, m.battery_fraction):
+            fix = nav_fix(m)
+            self.node.post(lambda: self.nav(fix))
+
+    def _on_detection(self, ch: str, m) -> None:
+        if m.auv == self.auv and finite(m.x, m.y, m.z):
+            det = detection(m)
+            self.node.post(lambda: self.detected(det, m.contact, m.repeat))
+
+    def _on_frame(self, ch: str, m) -> None:
+        self.node.post(lambda: self.frame(m))
+
+    def _bad_message(self, ch: str, reason: str) -> None:
+        self.node.post(lambda: self._emit("bad_message", channel=ch, reason=reason))
+
+    # -- kernel thread ----------------------------------------------------------------
+
+    def _emit(self, event: str, **fields) -> None:
+        self.node.log.emit(self.node.kernel.now(), self.auv, event, **fields)
+
+    def begin(self) -> None:
+        """Build the agent (replaying the journal) and arrange its start."""
+        plan = pickle.loads(pickle.dumps(self.setup.mission.plan, protocol=pickle.HIGHEST_PROTOCOL))
+        ctx = ControllerContext(spec=self.spec, fleet=self.setup.fleet, plan=plan, clock=self.node.clock,
+                                vehicle=self.vehicle, acoustic=self.acoustic, log=self.node.log,
+                                on_finish=self._on_finish, journal=self.journal)
+        self.controller = self.setup.system.controller(ctx)
+        self._emit("ready", pid=self.node.log.pid, role="agent", codec=self.codec.name)
+        if self.journal is not None and len(self.journal):
+            board = getattr(self.controller, "board", None)
+            goals = list(board.completed()) if board is not None else []
+            targets = len(getattr(board, "targets", {})) if board is not None else 0
+            self._emit("restored", goals=goals, targets=targets, records=len(self.journal),
+                       truncated=self.journal.truncated)
+        self.node.at(self.spec.start_delay_s, self._start_due)
+        self.node.at(self.setup.scenario.time_limit_s, lambda: self.shutdown("time_limit"))
+
+    def _start_due(self) -> None:
+        self.start_due = True
+        if self.last_fix is None:
+            self._emit("waiting", reason=f"no navigation fix yet on {channel(NAV, self.auv)}")
+        self._maybe_start()
+
+    def _maybe_start(self) -> None:
+        if self.start_due and not self.started and self.last_fix is not None and self.reason is None:
+            self.started = True
+            self.controller.start()
+
+    def nav(self, fix) -> None:
+        if self.reason is not None:
+            return
+        self.last_fix = fix
+        self.controller.on_nav(fix)
+        if fix.battery_fraction <= 0.0 and self.started:
+            self.shutdown("battery_exhausted")
+            return
+        self._maybe_start()
+
+    def detected(self, det, contact: int = 0, repeat: bool = False) -> None:
+        """A contact from the sensor. A first announcement goes to the agent as in the simulator; a
+        repeat only if the agent knows no target there (it was down when the contact was made)."""
+        if self.reason is not None or not self.started:
+            return
+        if contact and contact in self.contacts_seen:
+            return
+        if repeat and self._known_target_near(det.x, det.y):
+            self.contacts_seen.add(contact)
+            return
+        if contact:
+            self.contacts_seen.add(contact)
+        if repeat:
+            self._emit("contact_recovered", contact=contact, x=det.x, y=det.y)
+        self.controller.on_detection(det)
+
+    def _known_target_near(self, x: float, y: float) -> bool:
+        board = getattr(self.controller, "board", None)
+        targets = getattr(board, "targets", None)
+        if not targets:
+            return False
+        radius = getattr(getattr(self.controller, "config", None), "merge_radius_m", 3.0)
+        return any(math.hypot(t.x - x, t.y - y) <= radius for t in targets.values())
+
+    def frame(self, m) -> None:
+        if self.reason is not None or not self.started:
+            return
+        report = self.receiver.receive(m, self.node.kernel.now())
+        if report is not None:
+            self.controller.on_report(report)
+
+    def _frame_error(self, reason: str, sender: int) -> None:
+        self._emit("frame_error", peer=sender, reason=reason)
+
+    def _encode_error(self, reason: str) -> None:
+        self._emit("frame_error", peer=self.auv, reason=reason)
+
+    def _after_send(self) -> None:
+        if self.controller is not None and getattr(self.controller, "accomplished", False):
+            self.final_broadcasts += 1
+            if self.final_broadcasts >= self.linger:
+                self.shutdown("accomplished")
+
+    def _on_finish(self, auv: int, goal: str, t: float) -> None:
+        """Tell the scorer what was finished and where the agent believed it was (the fix it acted on)."""
+        plan = self.controller.plan
+        m = finish_t()
+        m.utime = utime()
+        m.auv = auv
+        m.t = float(t)
+        m.fix_t = float(self.last_fix.t) if self.last_fix is not None else float(t)
+        m.goal = goal
+        loc = plan.location(goal)
+        m.located = loc is not None
+        if loc is not None:
+            m.x, m.y, m.z = (float(c) for c in loc)
+        op = plan[goal].operation
+        tol = getattr(op, "tolerance_m", 0.0) or 0.0
+        m.tolerance_m = float(tol) if math.isfinite(tol) else 0.0
+        m.is_target = goal in getattr(getattr(self.controller, "board", None), "targets", {})
+        self.node.bus.publish(FINISH, m)
+
+    def shutdown(self, reason: str) -> None:
+        if self.reason is not None:
+            return
+        self.reason = reason
+        if self.controller is not None:
+            self.controller.stop()
+            if reason in ("battery_exhausted", "time_limit"):
+                self._emit(reason)
+        self._emit("exit", reason=reason, frames_sent=self.acoustic.sent, frames_received=self.receiver.received,
+                   frames_dropped=self.receiver.dropped, events=self.node.callbacks)
+        if self.journal is not None:
+            self.journal.close()
+        code = {"battery_exhausted": EXIT_BATTERY, "time_limit": EXIT_TIME_LIMIT}.get(reason, EXIT_OK)
+        self.node.finish(code)
+
+
+def run_agent(setup: FleetSetup, auv: int, url: str | None, *, time_scale: float = 1.0,
+              epoch: float | None = None, journal: str | None = None, codec: str = "frame32",
+              linger: int = DEFAULT_LINGER, bus: Bus | None = None) -> int:
+    setup.vehicle(auv)
+    jr = None
+    if journal:
+        if epoch is None:
+            epoch = journal_epoch(journal)  # resuming: the mission clock the journal was written on
+        if epoch is None:
+            epoch = time.time()
+        jr = Journal(journal, auv=auv, scenario=setup.path, epoch=epoch)
+        written = jr.header.get("epoch") if jr.header else None
+        if isinstance(written, (int, float)) and abs(written - epoch) > 1e-3:
+            jr.close()
+            raise JournalError(f"this journal is from another mission (epoch {written!r}, this run {epoch!r}); "
+                               f"give a new --journal, or --epoch {written!r} to resume that mission",
+                               file=str(journal), line=1)
+    try:
+        node = Node(f"agent {auv}", url, epoch=epoch, time_scale=time_scale, bus=bus)
+        proc = AgentProcess(setup, auv, node, codec=codec, journal=jr, linger=linger)
+        try:
+            return node.run(proc.begin)
+        finally:
+            node.close()
+    finally:
+        if jr is not None:
+            jr.close()
+
+
+def journal_epoch(path: str) -> float | None:
+    """The mission epoch written in an existing journal's header, if any."""
+    if not os.path.exists(path):
+        return None
+    header = Journal.peek_header(path)
+    value = header.get("epoch") if header else None
+    return float(value) if isinstance(value, (int, float)) else None

@@ -1,0 +1,142 @@
+"""``delphis channel``: the acoustic channel emulator as a process (thesis 6.4.3).
+
+The thesis sent its acoustic message on a port of its own and had a module
+block that port in a controlled way. This process is that module: it hears
+every frame the agents transmit on ``DELPHIS_ACOMMS_TX`` and delivers a copy
+to each other vehicle on ``DELPHIS_ACOMMS_RX_<id>``, if the scenario's loss
+model (:func:`delphis.comms.channels.make_channel`, seeded from the scenario
+seed exactly as the simulator seeds it, so a blackout model gives the same
+outage schedule) lets it through, after the acoustic propagation delay: the
+distance between the two vehicles' latest positions over 1500 m/s, plus an
+optional fixed modem latency.
+
+Positions come from the vehicle simulators' ground truth (``DELPHIS_TRUTH``)
+or, for a vehicle that publishes none (a real one), from its navigation fixes.
+A vehicle is a receiver once it has reported a position and until it runs out
+of battery, as in the simulator. The frame bytes are passed on untouched:
+the channel neither knows nor needs the codec.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+
+from delphis.comms.channels import make_channel
+from delphis.deploy.bus import ACOMMS_RX, ACOMMS_TX, NAV, TRUTH, Bus, channel, utime
+from delphis.deploy.fleet import FleetSetup
+from delphis.deploy.lcmtypes import acoustic_frame_t, nav_fix_t, truth_t
+from delphis.deploy.node import Node, NodeError
+from delphis.sim.run import SOUND_SPEED_MPS
+
+
+class ChannelProcess:
+    def __init__(self, setup: FleetSetup, node: Node, latency_s: float = 0.0):
+        if not (isinstance(latency_s, (int, float)) and 0.0 <= latency_s < math.inf):
+            raise NodeError(f"--latency must be a number of seconds >= 0, got {latency_s!r}")
+        self.setup = setup
+        self.node = node
+        self.latency_s = float(latency_s)
+        spec = setup.scenario.channel
+        self.model = make_channel(spec.model, spec.success, spec.max_blackout_s, random.Random(setup.scenario.seed))
+        self.fleet_ids = sorted(s.id for s in setup.fleet)
+        self.positions: dict[int, tuple[float, float]] = {}
+        self.has_truth: set[int] = set()
+        self.dead: set[int] = set()
+        self.sent = 0
+        self.delivered = 0
+        self.dropped = 0
+        self._blackouts_logged = 0
+        bus = node.bus
+        bus.subscribe(ACOMMS_TX, acoustic_frame_t, self._on_tx, self._bad_message)
+        bus.subscribe(TRUTH, truth_t, self._on_truth, self._bad_message)
+        for auv in self.fleet_ids:
+            bus.subscribe(channel(NAV, auv), nav_fix_t, self._on_nav, self._bad_message)
+        node.on_signal(lambda signum: self.shutdown())
+
+    # -- bus thread ---------------------------------------------------------------
+
+    def _on_tx(self, ch: str, m) -> None:
+        self.node.post(lambda: self.relay(m))
+
+    def _on_truth(self, ch: str, m) -> None:
+        self.node.post(lambda: self.truth(m))
+
+    def _on_nav(self, ch: str, m) -> None:
+        self.node.post(lambda: self.nav(m))
+
+    def _bad_message(self, ch: str, reason: str) -> None:
+        self.node.post(lambda: self._emit("bad_message", channel=ch, reason=reason))
+
+    # -- kernel thread -------------------------------------------------------------
+
+    def _emit(self, event: str, auv=None, **fields) -> None:
+        self.node.log.emit(self.node.kernel.now(), auv, event, **fields)
+
+    def begin(self) -> None:
+        self._emit("ready", pid=self.node.log.pid, role="channel", **self.model.describe(),
+                   latency_s=self.latency_s)
+        self.node.every(1.0, self._log_blackouts, first_s=0.0)
+
+    def truth(self, m) -> None:
+        if m.kind == truth_t.DETECTED or not math.isfinite(m.x) or not math.isfinite(m.y):
+            return
+        self.has_truth.add(m.auv)
+        self.positions[m.auv] = (m.x, m.y)
+        if m.kind == truth_t.STOPPED and m.state == "battery_exhausted":
+            self.dead.add(m.auv)
+
+    def nav(self, m) -> None:
+        if m.auv not in self.has_truth and math.isfinite(m.x) and math.isfinite(m.y):
+            self.positions[m.auv] = (m.x, m.y)
+
+    def relay(self, m) -> None:
+        now = self.node.kernel.now()
+        sender = m.sender
+        if sender not in self.positions:
+            # A vehicle we have no position for yet: it is not in the water as far as the channel knows.
+            self.dropped += 1
+            return
+        self.sent += 1
+        sx, sy = self.positions[sender]
+        for rid in self.fleet_ids:
+            if rid == sender or rid not in self.positions or rid in self.dead:
+                continue
+            if not self.model.delivers(now, sender, rid):
+                continue
+            rx, ry = self.positions[rid]
+            delay = math.hypot(rx - sx, ry - sy) / SOUND_SPEED_MPS + self.latency_s
+            self.delivered += 1
+            self.node.kernel.call_later(delay, self.node.wrap(lambda r=rid: self.deliver(r, m)))
+
+    def deliver(self, rid: int, m) -> None:
+        out = acoustic_frame_t()
+        out.utime = utime()
+        out.sender = m.sender
+        out.receiver = rid
+        out.t = m.t
+        out.codec = m.codec
+        out.data = m.data
+        out.size = m.size
+        self.node.bus.publish(channel(ACOMMS_RX, rid), out)
+
+    def _log_blackouts(self) -> None:
+        spans = self.model.blackouts_until(max(0.0, self.node.kernel.now()))
+        for start, end in spans[self._blackouts_logged:]:
+            self.node.log.emit(start, None, "blackout", until=end)
+        self._blackouts_logged = len(spans)
+
+    def shutdown(self) -> None:
+        self._emit("exit", reason="signal", frames_sent=self.sent, frames_delivered=self.delivered,
+                   events=self.node.callbacks)
+        self.node.finish(0)
+
+
+def run_channel(setup: FleetSetup, url: str | None, *, time_scale: float = 1.0, epoch: float | None = None,
+                latency_s: float = 0.0, bus: Bus | None = None) -> int:
+    node = Node("channel", url, epoch=epoch, time_scale=time_scale, bus=bus)
+    proc = ChannelProcess(setup, node, latency_s=latency_s)
+    try:
+        return node.run(proc.begin)
+    finally:
+        node.close()

@@ -1,0 +1,178 @@
+"""``delphis agent``, ``vehicle-sim``, ``channel``, ``launch`` and ``replay``: DELPHIS on a real bus.
+
+See docs/deploy.md for the channels, the message types and examples.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from delphis.errors import DelphisError
+
+
+def _time_scale(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 0.0 < value < 1e6:
+        raise argparse.ArgumentTypeError(f"must be a positive number (1 is real time), got {text}")
+    return value
+
+
+def _bus_options(p, with_epoch: bool = True) -> None:
+    p.add_argument("--lcm-url", metavar="URL", default=None,
+                   help="LCM provider URL (default udpm://239.255.76.67:7667?ttl=0: this machine only)")
+    p.add_argument("--time-scale", type=_time_scale, default=1.0, metavar="K",
+                   help="mission seconds per wall second (default 1: real time)")
+    if with_epoch:
+        p.add_argument("--epoch", type=float, default=None, metavar="UNIX_S",
+                       help="wall-clock time of mission time 0, shared by the fleet (default: now)")
+
+
+def register(sub) -> None:
+    a = sub.add_parser("agent", help="run one vehicle's mission executive on the LCM bus",
+                       description="One vehicle's DELPHIS executive on the wall clock, talking to its vehicle, "
+                                   "sensor and modem over LCM (docs/deploy.md).")
+    a.add_argument("--scenario", type=Path, required=True, help="scenario TOML file")
+    a.add_argument("--id", type=int, required=True, help="this vehicle's id in the scenario's fleet")
+    a.add_argument("--journal", type=Path, help="crash journal (JSON Lines); reused after a restart")
+    a.add_argument("--codec", choices=["frame32", "full"], default="frame32",
+                   help="acoustic frame codec (default frame32, the 32-byte modem frame)")
+    a.add_argument("--linger", type=int, default=None, metavar="N",
+                   help="broadcasts to send after the mission is accomplished before exiting (default 2)")
+    _bus_options(a)
+    a.set_defaults(func=cmd_agent)
+
+    v = sub.add_parser("vehicle-sim", help="run one simulated vehicle and its sensor on the LCM bus",
+                       description="The vehicle model and target sensor of one vehicle as a process: commands "
+                                   "in, navigation fixes and detections out, ground truth published.")
+    v.add_argument("--scenario", type=Path, required=True, help="scenario TOML file")
+    v.add_argument("--id", type=int, required=True, help="the vehicle's id in the scenario's fleet")
+    _bus_options(v)
+    v.set_defaults(func=cmd_vehicle)
+
+    c = sub.add_parser("channel", help="run the acoustic channel emulator on the LCM bus",
+                       description="Carries acoustic frames between vehicles through the scenario's loss model, "
+                                   "with propagation delay.")
+    c.add_argument("--scenario", type=Path, required=True, help="scenario TOML file")
+    c.add_argument("--latency", type=float, default=0.0, metavar="S",
+                   help="fixed modem latency added to every delivery, mission seconds (default 0)")
+    _bus_options(c)
+    c.set_defaults(func=cmd_channel)
+
+    la = sub.add_parser("launch", help="run a whole fleet as separate processes on the LCM bus",
+                        description="Starts the channel emulator and, per vehicle, a vehicle simulator and an "
+                                    "agent as separate processes; follows the mission; stops everything at the "
+                                    "end or on Ctrl-C; prints the 'delphis simulate --json' summary.")
+    la.add_argument("scenario", type=Path, help="scenario TOML file")
+    la.add_argument("--time-scale", type=_time_scale, default=1.0, metavar="K",
+                    help="run the mission K times faster than real time (default 1)")
+    la.add_argument("--lcm-url", metavar="URL", default=None, help="LCM provider URL for the whole fleet")
+    la.add_argument("--journal-dir", type=Path, help="keep the agents' journals and process logs here")
+    la.add_argument("--record", type=Path, metavar="LOGFILE", help="record every bus message with lcm-logger")
+    la.add_argument("--events", type=Path, metavar="OUT.jsonl", help="write the mission's JSON Lines event log")
+    la.add_argument("--codec", choices=["frame32", "full"], default="frame32", help="acoustic frame codec")
+    la.add_argument("--latency", type=float, default=0.0, metavar="S", help="fixed modem latency (mission s)")
+    la.add_argument("--linger", type=int, default=None, metavar="N",
+                    help="broadcasts an accomplished agent sends before exiting (default 2)")
+    la.add_argument("--no-respawn", action="store_true", help="do not restart an agent that crashes")
+    la.add_argument("--quiet", action="store_true", help="no status line")
+    la.set_defaults(func=cmd_launch)
+
+    r = sub.add_parser("replay", help="rebuild the JSON Lines event log from an LCM recording",
+                       description="Reads a recording made by 'delphis launch --record' (or lcm-logger) and "
+                                   "writes its mission events as a JSON Lines log for 'delphis view'.")
+    r.add_argument("log", type=Path, help="LCM log file")
+    r.add_argument("--events", type=Path, metavar="OUT.jsonl", help="write here (default: standard output)")
+    r.add_argument("--scenario", type=Path, help="also score the recording again and print the summary")
+    r.set_defaults(func=cmd_replay)
+
+
+def _linger(args) -> int:
+    from delphis.deploy.agent_node import DEFAULT_LINGER
+
+    if args.linger is None:
+        return DEFAULT_LINGER
+    if args.linger < 1:
+        raise DelphisError(f"--linger must be at least 1 (final broadcasts before exiting), got {args.linger}")
+    return args.linger
+
+
+def cmd_agent(args) -> int:
+    from delphis.deploy.agent_node import run_agent
+    from delphis.deploy.fleet import load_fleet
+
+    setup = load_fleet(args.scenario)
+    return run_agent(setup, args.id, args.lcm_url, time_scale=args.time_scale, epoch=args.epoch,
+                     journal=str(args.journal) if args.journal else None, codec=args.codec, linger=_linger(args))
+
+
+def cmd_vehicle(args) -> int:
+    from delphis.deploy.fleet import load_fleet
+    from delphis.deploy.vehicle_node import run_vehicle
+
+    setup = load_fleet(args.scenario)
+    return run_vehicle(setup, args.id, args.lcm_url, time_scale=args.time_scale, epoch=args.epoch)
+
+
+def cmd_channel(args) -> int:
+    from delphis.deploy.channel_node import run_channel
+    from delphis.deploy.fleet import load_fleet
+
+    setup = load_fleet(args.scenario)
+    if not args.latency >= 0.0:
+        raise DelphisError(f"--latency must be 0 or more seconds, got {args.latency}")
+    return run_channel(setup, args.lcm_url, time_scale=args.time_scale, epoch=args.epoch, latency_s=args.latency)
+
+
+def cmd_launch(args) -> int:
+    from delphis.deploy.fleet import load_fleet
+    from delphis.deploy.launch import Launcher
+
+    setup = load_fleet(args.scenario)
+    if not args.latency >= 0.0:
+        raise DelphisError(f"--latency must be 0 or more seconds, got {args.latency}")
+    launcher = Launcher(setup, url=args.lcm_url, time_scale=args.time_scale,
+                        journal_dir=str(args.journal_dir) if args.journal_dir else None,
+                        record=str(args.record) if args.record else None, codec=args.codec,
+                        linger=_linger(args), latency_s=args.latency, respawn=not args.no_respawn,
+                        status=not args.quiet, events_path=str(args.events) if args.events else None)
+    code = launcher.run()
+    if launcher.summary is not None:
+        print(json.dumps(launcher.summary, sort_keys=False))
+    return code
+
+
+def cmd_replay(args) -> int:
+    from delphis.agent.events import encode_event
+    from delphis.deploy.replay import read_recording
+
+    scorer = None
+    if args.scenario:
+        from delphis.deploy.fleet import load_fleet
+        from delphis.deploy.scoring import Scorer
+
+        scorer = Scorer(load_fleet(args.scenario))
+    rec = read_recording(args.log, scorer=scorer)
+    lines = rec.ordered()
+    if rec.header is None:
+        print(f"delphis replay: warning: {args.log} has no run header (was it recorded by 'delphis launch'?)",
+              file=sys.stderr)
+    text = "".join(encode_event(e) + "\n" for e in lines)
+    if args.events:
+        try:
+            args.events.write_text(text, encoding="utf-8")
+        except OSError as exc:
+            raise DelphisError(f"cannot write {args.events}: {exc.strerror}") from None
+        print(f"delphis replay: {len(lines)} events from {sum(rec.channels.values())} recorded messages "
+              f"-> {args.events}", file=sys.stderr)
+    elif scorer is None:
+        sys.stdout.write(text)
+    if scorer is not None:
+        wall = ((rec.last_utime or 0) - (rec.first_utime or 0)) / 1e6
+        print(json.dumps(scorer.summary(wall), sort_keys=False))
+    return 0

@@ -1,0 +1,474 @@
+"""``delphis launch``: a whole fleet as separate processes on one LCM bus.
+
+For a scenario the launcher starts, each as its own operating-system process
+running this same Python: the acoustic channel emulator, and per vehicle a
+vehicle simulator and an agent (with a crash journal), plus ``lcm-logger``
+when recording. Vehicles with a ``start_delay_s`` have their processes
+started during the mission, so they really join late.
+
+It then follows the mission on the bus: it scores the agents' finish claims
+against the vehicles' ground truth (:mod:`delphis.deploy.scoring`, the
+simulator's rules), shows a status line on stderr, restarts an agent that
+crashes (same journal: it resumes), and when every vehicle has stopped, or the
+time limit passes, or on Ctrl-C, stops every process (SIGTERM, then SIGKILL
+after a timeout) and prints the ``delphis simulate --json`` summary. Every
+child is also tied to the launcher's life (``PR_SET_PDEATHSIG``), so not
+even a SIGKILL of the launcher leaves orphans.
+
+All processes share one mission epoch a little after launch, so mission time
+0 is when the fleet is up, whatever the processes' start-up time.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from delphis.deploy.agent_node import DEFAULT_LINGER, EXIT_BATTERY, EXIT_OK, EXIT_TIME_LIMIT
+from delphis.deploy.bus import ACOMMS_RX_ALL, ACOMMS_TX, DEFAULT_URL, EVENTS, FINISH, RUN, TRUTH
+from delphis.deploy.events import decode_event
+from delphis.deploy.fleet import FleetSetup
+from delphis.deploy.lcmtypes import acoustic_frame_t, event_t, finish_t, truth_t
+from delphis.deploy.node import Node
+from delphis.deploy.ports import DeployError, ModemCodec
+from delphis.deploy.scoring import Scorer
+from delphis.agent.events import encode_event
+
+STARTUP_S = 1.0        # wall seconds from launch to mission time 0, plus STARTUP_PER_PROCESS_S per process per CPU
+STARTUP_PER_PROCESS_S = 0.5
+TERM_TIMEOUT_S = 5.0   # SIGTERM, then SIGKILL after this long
+MAX_RESPAWNS = 5
+RECORDER_START_S = 0.5  # lcm-logger is given this long to subscribe before anything is published
+EXIT_INTERRUPTED = 130
+
+_PR_SET_PDEATHSIG = 1
+
+
+def _pdeathsig():
+    """A preexec function tying a child to this process's life (Linux), resolved before any fork."""
+    try:
+        import ctypes
+
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+    parent = os.getpid()
+
+    def preexec() -> None:
+        prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+        if os.getppid() != parent:  # the launcher died before prctl took effect
+            os._exit(1)
+
+    return preexec
+
+
+@dataclass
+class Child:
+    name: str
+    role: str
+    argv: list[str]
+    auv: int | None = None
+    log_path: Path | None = None
+    proc: subprocess.Popen | None = None
+    restarts: int = 0
+    exited: int | None = None
+    history: list[int] = field(default_factory=list)
+
+    @property
+    def running(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+    def log_tail(self, lines: int = 8) -> str:
+        try:
+            text = self.log_path.read_text(errors="replace") if self.log_path else ""
+        except OSError:
+            return ""
+        return "\n".join(text.strip().splitlines()[-lines:])
+
+
+class Launcher:
+    def __init__(self, setup: FleetSetup, *, url: str | None = None, time_scale: float = 1.0,
+                 journal_dir: str | None = None, record: str | None = None, codec: str = "frame32",
+                 linger: int = DEFAULT_LINGER, latency_s: float = 0.0, respawn: bool = True,
+                 status: bool = True, events_path: str | None = None, stderr=None):
+        self.setup = setup
+        self.url = url or DEFAULT_URL
+        self.time_scale = float(time_scale)
+        self.codec = codec
+        ModemCodec(codec, setup.mission.plan, setup.max_auv)  # refuse a plan the frame cannot carry, up front
+        self.linger = linger
+        self.latency_s = latency_s
+        self.respawn = respawn
+        self.show_status = status
+        self.events_path = events_path
+        self.record = record
+        self.err = stderr or sys.stderr
+        self.tty = hasattr(self.err, "isatty") and self.err.isatty()
+        self._own_dir = journal_dir is None
+        self.run_dir = Path(journal_dir) if journal_dir else Path(tempfile.mkdtemp(prefix="delphis-launch-"))
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        old = sorted(p.name for p in self.run_dir.glob("agent-*.jsonl"))
+        if old:
+            raise DeployError(f"{self.run_dir}: holds the journals of an earlier mission ({', '.join(old)}); "
+                              f"a launch starts a new mission: give an empty --journal-dir")
+        (self.run_dir / "logs").mkdir(exist_ok=True)
+        self.children: list[Child] = []
+        self.ready: set[tuple] = set()
+        self.events: list[dict] = []
+        self.header = {"t": 0.0, "auv": None, "event": "run", **setup.header()}
+        self.node: Node | None = None
+        self.scorer = Scorer(setup, on_achieve=self._on_achieve)
+        self.phase = "running"
+        self.interrupted = False
+        self.failure: str | None = None
+        self.wall0 = 0.0
+        self._last_status = 0.0
+        self._status_width = 0
+        self._preexec = _pdeathsig()
+
+    # -- processes -------------------------------------------------------------
+
+    def _py(self, *args: str) -> list[str]:
+        return [sys.executable, "-m", "delphis.deploy", *args]
+
+    def _common(self) -> list[str]:
+        return ["--lcm-url", self.url, "--time-scale", repr(self.time_scale), "--epoch", repr(self.epoch)]
+
+    def journal_path(self, auv: int) -> Path:
+        return self.run_dir / f"agent-{auv}.jsonl"
+
+    def _plan_children(self) -> None:
+        scenario = str(Path(self.setup.path).resolve())
+        if self.record:
+            from delphis.deploy.lcmtypes import lcm_gen
+
+            logger = str(Path(lcm_gen()).with_name("lcm-logger"))
+            self.children.append(Child("recorder", "logger", [logger, "-l", self.url, "-f", "-q",
+                                                               str(Path(self.record).resolve())]))
+        self.children.append(Child("channel", "channel", self._py("channel", "--scenario", scenario,
+                                                                  "--latency", repr(self.latency_s),
+                                                                  *self._common())))
+        for spec in sorted(self.setup.fleet, key=lambda s: s.id):
+            self.children.append(Child(f"vehicle-{spec.id}", "vehicle",
+                                       self._py("vehicle-sim", "--scenario", scenario, "--id", str(spec.id),
+                                                *self._common()), auv=spec.id))
+            self.children.append(Child(f"agent-{spec.id}", "agent",
+                                       self._py("agent", "--scenario", scenario, "--id", str(spec.id),
+                                                "--journal", str(self.journal_path(spec.id)),
+                                                "--codec", self.codec, "--linger", str(self.linger),
+                                                *self._common()), auv=spec.id))
+        for c in self.children:
+            c.log_path = self.run_dir / "logs" / f"{c.name}.log"
+
+    def _spawn(self, child: Child) -> None:
+        mode = "ab" if child.proc is not None else "wb"
+        with open(child.log_path, mode) as log:
+            child.proc = subprocess.Popen(child.argv, stdin=subprocess.DEVNULL, stdout=log, stderr=log,
+                                          start_new_session=True, preexec_fn=self._preexec)
+        child.exited = None
+
+    def pids(self) -> dict[str, int]:
+        return {c.name: c.proc.pid for c in self.children if c.running}
+
+    # -- events -----------------------------------------------------------------
+
+    def _emit(self, event: str, auv: int | None = None, **fields) -> None:
+        self.node.log.emit(self.node.kernel.now(), auv, event, **fields)
+
+    def _on_achieve(self, t: float, auv: int, goal: str) -> None:
+        self.node.log.emit(t, auv, "achieve", goal=goal)
+
+    def _keep(self, event: dict) -> None:
+        self.events.append(event)
+        self.scorer.on_event(event)
+        if event.get("event") == "ready":
+            self.ready.add((event.get("role"), event.get("auv")))
+
+    def _check_ready(self) -> None:
+        """At mission time 0: say which processes are not up yet (they join late)."""
+        missing = [c.name for c in self.children if c.role in ("agent", "vehicle", "channel") and c.proc is not None
+                   and (c.role, c.auv) not in self.ready]
+        if missing:
+            self._say(f"not ready at mission start (they will join late): {', '.join(missing)}")
+
+    # -- bus thread -----------------------------------------------------------------
+
+    def _subscribe(self) -> None:
+        bus = self.node.bus
+        post = self.node.post
+        bus.subscribe(EVENTS, event_t, lambda ch, m: post(lambda: self._on_event(m)))
+        bus.subscribe(TRUTH, truth_t, lambda ch, m: post(lambda: self.scorer.on_truth(m)))
+        bus.subscribe(FINISH, finish_t, lambda ch, m: post(lambda: self.scorer.on_finish(m, self.node.kernel.now())))
+        bus.subscribe(ACOMMS_TX, acoustic_frame_t, lambda ch, m: post(self._count_tx))
+        bus.subscribe(ACOMMS_RX_ALL, acoustic_frame_t, lambda ch, m: post(self._count_rx))
+
+    def _on_event(self, m) -> None:
+        if m.pid == self.node.log.pid:
+            return  # our own, kept when emitted
+        event = decode_event(m)
+        if event is not None:
+            self._keep(event)
+
+    def _count_tx(self) -> None:
+        self.scorer.frames_sent += 1
+
+    def _count_rx(self) -> None:
+        self.scorer.frames_delivered += 1
+
+    # -- the mission ------------------------------------------------------------------
+
+    def begin(self) -> None:
+        node = self.node
+        own = node.log
+
+        # Keep our own events too, in order, when they are published.
+        publish = own.publish_json
+
+        def publish_and_keep(text: str, channel: str = EVENTS) -> None:
+            publish(text, channel)
+            if channel == EVENTS:
+                self._keep(json.loads(text))
+
+        own.publish_json = publish_and_keep
+        self._subscribe()
+        own.publish_json(encode_event(self.header))
+        wall_to_mission = self.time_scale
+        node.every(2.0 * wall_to_mission, lambda: publish(encode_event(self.header), RUN))
+        for c in self.children:
+            if c.role == "channel":
+                self._spawn(c)
+        for spec in self.setup.fleet:
+            join = spec.start_delay_s - self.startup_s * wall_to_mission
+            for c in self.children:
+                if c.auv == spec.id:
+                    node.at(join, lambda c=c: self._spawn(c) if self.phase == "running" else None)
+        node.every(0.2 * wall_to_mission, self._supervise)
+        node.at(0.0, self._check_ready)
+        node.at(self.setup.scenario.time_limit_s, self._time_limit)
+
+    def _time_limit(self) -> None:
+        if self.phase != "running":
+            return
+        now = self.node.kernel.now()
+        for auv in self.scorer.end(now):
+            self._emit("time_limit", auv)
+        self._end()
+
+    def _supervise(self) -> None:
+        now = self.node.kernel.now()
+        self.scorer.tick(now)
+        for c in self.children:
+            if c.proc is None or c.exited is not None:
+                continue
+            rc = c.proc.poll()
+            if rc is None:
+                continue
+            c.exited = rc
+            c.history.append(rc)
+            if self.phase != "running":
+                continue
+            self._child_exited(c, rc)
+        self._status(now)
+        if self.phase == "running" and self.scorer.all_stopped():
+            self._end()
+        elif self.phase == "draining":
+            agents = [c for c in self.children if c.role == "agent" and c.running]
+            if not agents or time.monotonic() >= self._drain_deadline:
+                self._shutdown()
+
+    def _child_exited(self, c: Child, rc: int) -> None:
+        if c.role == "agent":
+            if rc in (EXIT_OK, EXIT_BATTERY, EXIT_TIME_LIMIT):
+                if self.scorer.vehicles[c.auv].stop is None:  # its last events were lost: go by the exit status
+                    reason = {EXIT_BATTERY: "battery_exhausted", EXIT_TIME_LIMIT: "time_limit"}.get(rc, "accomplished")
+                    self.scorer.stop(c.auv, reason, self.node.kernel.now())
+                return
+            if rc == 2 and not c.restarts:
+                self._fail(c, rc)
+                return
+            v = self.scorer.vehicles[c.auv]
+            if v.stop is not None:
+                return
+            if self.respawn and c.restarts < MAX_RESPAWNS:
+                c.restarts += 1
+                self._emit("respawn", c.auv, returncode=rc, restarts=c.restarts)
+                self._say(f"agent {c.auv} died ({_describe_rc(rc)}); restarting it on its journal")
+                self._spawn(c)
+            else:
+                self._emit("process_died", c.auv, role=c.role, returncode=rc)
+                self.scorer.stop(c.auv, "crashed", self.node.kernel.now())
+        elif c.role == "vehicle":
+            if rc == 2:
+                self._fail(c, rc)
+                return
+            self._emit("process_died", c.auv, role=c.role, returncode=rc)
+            self._say(f"vehicle simulator {c.auv} died ({_describe_rc(rc)})\n{c.log_tail()}")
+            self.scorer.stop(c.auv, "vehicle_lost", self.node.kernel.now())
+        else:
+            if rc == 2:
+                self._fail(c, rc)
+                return
+            self._emit("process_died", None, role=c.role, returncode=rc)
+            self._say(f"{c.name} died ({_describe_rc(rc)})\n{c.log_tail()}")
+
+    def _fail(self, c: Child, rc: int) -> None:
+        self.failure = f"{c.name} could not start (exit {rc}):\n{c.log_tail()}"
+        self.interrupted = True
+        self._end(drain=False)
+
+    def _end(self, drain: bool = True) -> None:
+        if self.phase != "running":
+            return
+        self.phase = "draining"
+        linger_s = (self.linger + 1) * max(s.broadcast_interval_s for s in self.setup.fleet)
+        wait = max(3.0, 2.0 * linger_s / self.time_scale) if drain else 0.0
+        self._drain_deadline = time.monotonic() + wait
+        if not drain:
+            self._shutdown()
+
+    def _shutdown(self) -> None:
+        if self.phase == "stopping":
+            return
+        self.phase = "stopping"
+        order = [("agent",), ("vehicle", "channel"), ("logger",)]
+        for roles in order:
+            group = [c for c in self.children if c.role in roles]
+            sig = signal.SIGINT if roles == ("logger",) else signal.SIGTERM
+            if roles == ("logger",):
+                time.sleep(min(0.5, 0.2 + 0.1 * len(self.children)))  # let the recorder write the last messages
+            stop_processes(group, sig)
+        now = self.node.kernel.now()
+        if self.interrupted:
+            for v in self.scorer.vehicles.values():
+                if v.stop is None:
+                    self.scorer.stop(v.id, "interrupted", now)
+        # Let the bus thread's last messages (exit events) in before ending.
+        self.node.kernel.call_later(0.3 * self.time_scale, self.node.wrap(self._finish))
+
+    def _finish(self) -> None:
+        wall = time.time() - self.epoch
+        summary = self.scorer.summary(wall, events=self.scorer.process_events + self.node.callbacks)
+        self.summary = summary
+        self._emit("end", **{k: v for k, v in summary.items() if k not in ("vehicles", "wall_s")})
+        self._status(self.node.kernel.now(), final=True)
+        self.node.finish(EXIT_INTERRUPTED if self.interrupted else 0)
+
+    def _on_signal(self, signum: int) -> None:
+        if self.phase == "running":
+            self._say(f"interrupted ({signal.Signals(signum).name}): stopping the fleet")
+            self.interrupted = True
+            self._end(drain=False)
+
+    # -- status -------------------------------------------------------------------------
+
+    def _say(self, text: str) -> None:
+        if self.tty and self._status_width:
+            self.err.write("\r" + " " * self._status_width + "\r")
+            self._status_width = 0
+        self.err.write(f"delphis launch: {text}\n")
+        self.err.flush()
+
+    def _status(self, now: float, final: bool = False) -> None:
+        if not self.show_status:
+            return
+        wall = time.monotonic()
+        period = 0.5 if self.tty else 5.0
+        if not final and wall - self._last_status < period:
+            return
+        self._last_status = wall
+        line = self.scorer.status_line(max(0.0, now))
+        if self.tty:
+            pad = max(0, self._status_width - len(line))
+            self.err.write("\r" + line + " " * pad + ("\n" if final else ""))
+            self._status_width = 0 if final else len(line)
+        else:
+            self.err.write(line + "\n")
+        self.err.flush()
+
+    # -- running ------------------------------------------------------------------------------
+
+    def run(self) -> int:
+        processes = 1 + 2 * len(self.setup.fleet)
+        self.startup_s = STARTUP_S + STARTUP_PER_PROCESS_S * processes / max(1, os.cpu_count() or 1)
+        if self.record:
+            self.startup_s += RECORDER_START_S
+        self.epoch = time.time() + self.startup_s
+        self.node = Node("launch", self.url, epoch=self.epoch, time_scale=self.time_scale)
+        self.node.on_signal(self._on_signal)
+        self._plan_children()
+        self.summary = None
+        try:
+            recorder = [c for c in self.children if c.role == "logger"]
+            for c in recorder:  # first, so that it records everything from the run header on
+                self._spawn(c)
+            if recorder:
+                time.sleep(RECORDER_START_S)
+                if not recorder[0].running:
+                    self.failure = f"the recorder (lcm-logger) did not start:\n{recorder[0].log_tail()}"
+                    raise DeployError(self.failure)
+            code = self.node.run(self.begin)
+        finally:
+            stop_processes([c for c in self.children if c.running], signal.SIGTERM)
+            self.node.close()
+        if self.events_path:
+            write_events(self.events_path, self.header, self.events)
+        if self.failure:
+            raise DeployError(self.failure)
+        if self._own_dir:
+            shutil.rmtree(self.run_dir, ignore_errors=True)
+        return code
+
+
+def stop_processes(children: list[Child], sig=signal.SIGTERM, timeout_s: float = TERM_TIMEOUT_S) -> None:
+    """Signal every running child, wait up to ``timeout_s`` for all, SIGKILL the rest; reap them all."""
+    live = [c for c in children if c.running]
+    for c in live:
+        try:
+            c.proc.send_signal(sig)
+        except ProcessLookupError:
+            pass
+    deadline = time.monotonic() + timeout_s
+    for c in live:
+        try:
+            c.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            c.proc.kill()
+            c.proc.wait()
+    for c in children:
+        if c.proc is not None and c.exited is None:
+            c.exited = c.proc.poll()
+
+
+def _describe_rc(rc: int) -> str:
+    if rc < 0:
+        try:
+            return f"killed by {signal.Signals(-rc).name}"
+        except ValueError:
+            return f"killed by signal {-rc}"
+    return f"exit status {rc}"
+
+
+def order_events(header: dict | None, events: list[dict]) -> list[dict]:
+    """A run's events as a log: the run header first, then by mission time (ties in arrival order)."""
+    body = [e for e in events if e.get("event") != "run" and isinstance(e.get("t"), (int, float))]
+    body.sort(key=lambda e: e["t"])
+    return ([header] if header is not None else []) + body
+
+
+def write_events(path: str | os.PathLike, header: dict | None, events: list[dict]) -> int:
+    lines = order_events(header, events)
+    try:
+        with open(path, "w", encoding="utf-8") as f:
+            for e in lines:
+                f.write(encode_event(e) + "\n")
+    except OSError as exc:
+        raise DeployError(f"cannot write {path}: {exc.strerror}") from None
+    return len(lines)

@@ -1,0 +1,237 @@
+"""The agent's vehicle and acoustic ports, implemented over the bus.
+
+:class:`BusVehiclePort` turns ``goto``/``hold``/``payload``/``stop`` into
+``vehicle_cmd_t`` messages on ``DELPHIS_CMD_<id>``, which the vehicle
+simulator answers exactly as a real autopilot adapter would (thesis 6.4.1:
+the dynamic model "responds to the same messages that real OceanSHELL enabled
+vehicles do"). :class:`BusAcousticPort` puts each status report through the
+modem codec and publishes the bytes on ``DELPHIS_ACOMMS_TX``;
+:class:`FrameReceiver` decodes what the channel delivers on
+``DELPHIS_ACOMMS_RX_<id>`` and drops, with an event, anything that is not a
+valid frame for this mission. Converters between the bus messages and the
+agent's :class:`NavFix` / :class:`Detection` are here too.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+from delphis.agent.ports import Detection, NavFix
+from delphis.comms.report import StatusReport
+from delphis.deploy.bus import ACOMMS_TX, CMD, Bus, channel, utime
+from delphis.deploy.lcmtypes import acoustic_frame_t, detection_t, nav_fix_t, vehicle_cmd_t
+from delphis.errors import DelphisError
+
+CODECS = ("frame32", "full")
+
+
+class DeployError(DelphisError):
+    """A deployed process cannot be set up as asked."""
+
+
+# ---------------------------------------------------------------------------
+# Codecs
+
+
+class ModemCodec:
+    """One vehicle's modem codec: an encoder (with its own page rotation) and a decoder.
+
+    ``frame32`` is :class:`delphis.comms.frame.FrameCodec`, the 32-byte WHOI
+    MicroModem frame (thesis 7.4.1); ``full`` is
+    :class:`delphis.comms.frame.FullCodec`, every field, unbounded.
+    Building a ``frame32`` codec checks the frame budget for the plan and fleet.
+    """
+
+    def __init__(self, name: str, plan, max_auvs: int):
+        from delphis.comms.frame import FrameCodec, FullCodec
+
+        if name not in CODECS:
+            raise DeployError(f"unknown codec '{name}' (known: {', '.join(CODECS)})")
+        self.name = name
+        if name == "frame32":
+            self._encoder = FrameCodec(plan, max_auvs)
+            self._decoder = FrameCodec(plan, max_auvs)
+            self.layout = self._encoder.layout
+        else:
+            self._encoder = self._decoder = FullCodec()
+            self.layout = None
+
+    def encode(self, report: StatusReport) -> bytes:
+        return self._encoder.encode(report)
+
+    def decode(self, data: bytes, t: float) -> StatusReport:
+        if self.name == "frame32":
+            return self._decoder.decode(data, t)
+        return self._decoder.decode(data)
+
+
+# ---------------------------------------------------------------------------
+# Message conversions
+
+
+def nav_message(auv: int, fix: NavFix) -> nav_fix_t:
+    m = nav_fix_t()
+    m.utime = utime()
+    m.auv = auv
+    m.t, m.x, m.y, m.z = float(fix.t), float(fix.x), float(fix.y), float(fix.z)
+    m.heading_deg, m.speed_mps, m.battery_fraction = (float(fix.heading_deg), float(fix.speed_mps),
+                                                       float(fix.battery_fraction))
+    return m
+
+
+def nav_fix(m: nav_fix_t) -> NavFix:
+    return NavFix(m.t, m.x, m.y, m.z, m.heading_deg, m.speed_mps, m.battery_fraction)
+
+
+def detection_message(auv: int, det: Detection, contact: int = 0, repeat: bool = False) -> detection_t:
+    m = detection_t()
+    m.utime = utime()
+    m.auv = auv
+    m.contact = int(contact)
+    m.repeat = bool(repeat)
+    m.t, m.x, m.y, m.z = float(det.t), float(det.x), float(det.y), float(det.z)
+    m.label = det.label
+    return m
+
+
+def detection(m: detection_t) -> Detection:
+    return Detection(m.t, m.x, m.y, m.z, m.label)
+
+
+def finite(*values: float) -> bool:
+    return all(math.isfinite(v) for v in values)
+
+
+# ---------------------------------------------------------------------------
+# The ports
+
+
+class BusVehiclePort:
+    """The :class:`~delphis.agent.ports.VehiclePort` of agent ``auv``: commands on ``DELPHIS_CMD_<auv>``.
+
+    Commands are numbered; the vehicle ignores any not newer than the last it
+    obeyed. A restarted agent starts numbering above ``first_seq`` (the
+    launcher passes the wall clock in milliseconds) so its commands are newer
+    than its previous incarnation's.
+    """
+
+    def __init__(self, bus: Bus, auv: int, first_seq: int = 0):
+        self.bus = bus
+        self.auv = auv
+        self.channel = channel(CMD, auv)
+        self.seq = int(first_seq)
+
+    def _send(self, kind: int, **fields) -> None:
+        m = vehicle_cmd_t()
+        m.utime = utime()
+        m.auv = self.auv
+        self.seq = (self.seq + 1) & 0x7FFFFFFF
+        m.seq = self.seq
+        m.kind = kind
+        for k, v in fields.items():
+            setattr(m, k, v)
+        self.bus.publish(self.channel, m)
+
+    def goto(self, x: float, y: float, z: float, speed_mps: float, tolerance_m: float) -> None:
+        self._send(vehicle_cmd_t.GOTO, x=float(x), y=float(y), z=float(z), speed_mps=float(speed_mps or 0.0),
+                   tolerance_m=float(tolerance_m))
+
+    def hold(self) -> None:
+        self._send(vehicle_cmd_t.HOLD)
+
+    def payload(self, name: str, on: bool) -> None:
+        self._send(vehicle_cmd_t.PAYLOAD, payload=str(name), on=bool(on))
+
+    def stop(self) -> None:
+        self._send(vehicle_cmd_t.STOP)
+
+
+class BusAcousticPort:
+    """The :class:`~delphis.agent.ports.AcousticPort` of agent ``auv``: codec bytes on ``DELPHIS_ACOMMS_TX``.
+
+    A report the codec refuses (for example a target the frame cannot
+    address) is not sent; ``on_error(reason)`` is told, and the agent goes on.
+    ``after_send`` is called after each broadcast attempt.
+    """
+
+    def __init__(self, bus: Bus, auv: int, codec: ModemCodec, clock,
+                 on_error: Callable[[str], None] | None = None, after_send: Callable[[], None] | None = None):
+        self.bus = bus
+        self.auv = auv
+        self.codec = codec
+        self.clock = clock
+        self.on_error = on_error
+        self.after_send = after_send
+        self.sent = 0
+        self.bytes_sent = 0
+        self.max_frame = 0
+
+    def broadcast(self, report: StatusReport) -> None:
+        from delphis.comms.frame import CodecError
+
+        try:
+            data = self.codec.encode(report)
+        except CodecError as exc:
+            if self.on_error is not None:
+                self.on_error(f"cannot encode the status report: {exc}")
+        else:
+            m = acoustic_frame_t()
+            m.utime = utime()
+            m.sender = self.auv
+            m.receiver = 0
+            m.t = float(self.clock.now())
+            m.codec = self.codec.name
+            m.data = data
+            m.size = len(data)
+            self.bus.publish(ACOMMS_TX, m)
+            self.sent += 1
+            self.bytes_sent += len(data)
+            self.max_frame = max(self.max_frame, len(data))
+        if self.after_send is not None:
+            self.after_send()
+
+
+class FrameReceiver:
+    """Turns delivered ``acoustic_frame_t`` messages into status reports for agent ``auv``.
+
+    Returns the report, or None after telling ``on_error`` why the frame was
+    dropped: another codec, a frame for someone else, or bytes the codec
+    rejects (``CodecError``). Nothing a frame contains can raise out of here.
+    """
+
+    def __init__(self, auv: int, codec: ModemCodec, on_error: Callable[[str, int], None]):
+        self.auv = auv
+        self.codec = codec
+        self.on_error = on_error
+        self.received = 0
+        self.dropped = 0
+
+    def receive(self, m: acoustic_frame_t, now: float) -> StatusReport | None:
+        from delphis.comms.frame import CodecError
+
+        if m.receiver not in (0, self.auv):
+            return None
+        if m.sender == self.auv:
+            return None
+        if m.codec != self.codec.name:
+            self.dropped += 1
+            self.on_error(f"frame from AUV {m.sender} uses codec '{m.codec}', this agent '{self.codec.name}'",
+                          m.sender)
+            return None
+        try:
+            report = self.codec.decode(bytes(m.data), now)
+        except CodecError as exc:
+            self.dropped += 1
+            self.on_error(f"undecodable frame from AUV {m.sender}: {exc}", m.sender)
+            return None
+        except Exception as exc:  # a codec bug must not take the executive down with it
+            self.dropped += 1
+            self.on_error(f"codec failed on a frame from AUV {m.sender}: {type(exc).__name__}: {exc}", m.sender)
+            return None
+        if report.auv != m.sender:
+            self.dropped += 1
+            self.on_error(f"frame says it is from AUV {report.auv} but was sent by AUV {m.sender}", m.sender)
+            return None
+        self.received += 1
+        return report

@@ -1,0 +1,219 @@
+"""Ground-truth scoring of a deployed mission, by the simulator's own rules.
+
+The launcher (and ``delphis replay --summary``) feed this from the bus: the
+vehicle simulators' truth (``truth_t``), the agents' finish claims
+(``finish_t``), their events and the frame counts. A claim is checked with
+:class:`delphis.sim.truth.GroundTruth` against the vehicle's *true* position in
+the physics step whose navigation fix the agent acted on (``finish_t.fix_t``
+is that fix's time, and every truth sample carries the time of the fix
+published with it), so a goal counts only if the vehicle was really there, as
+in ``delphis simulate``. The summary has the same fields as
+``delphis simulate --json`` (docs/metrics.md); ``wall_s`` is wall time.
+"""
+
+from __future__ import annotations
+
+import bisect
+from dataclasses import dataclass, field
+from typing import Callable
+
+from delphis.deploy.fleet import FleetSetup
+from delphis.deploy.lcmtypes import truth_t
+from delphis.sim.truth import GroundTruth
+
+# A claim whose truth sample has not arrived is checked against the nearest one after this long.
+CLAIM_PATIENCE_S = 5.0
+
+
+@dataclass
+class VehicleRecord:
+    id: int
+    name: str
+    distance_m: float = 0.0
+    stop: str | None = None
+    stopped_at: float | None = None
+    goals: list[str] = field(default_factory=list)
+    state: str = "starting"
+    times: list[float] = field(default_factory=list)
+    xy: list[tuple[float, float]] = field(default_factory=list)
+    alive: bool = False
+
+
+class Scorer:
+    """Counts what really happened from bus messages; ``on_achieve(t, auv, goal)`` is told of each counted goal."""
+
+    def __init__(self, setup: FleetSetup, on_achieve: Callable[[float, int, str], None] | None = None):
+        self.setup = setup
+        m = setup.mission
+        self.truth = GroundTruth([g.name for g in m.plan.leaves() if not g.invalidated], list(m.targets),
+                                 m.target_match_radius_m)
+        self.vehicles = {s.id: VehicleRecord(s.id, s.name) for s in setup.fleet}
+        self.first_start = min(s.start_delay_s for s in setup.fleet)
+        self.on_achieve = on_achieve
+        self.pending: list[tuple[float, object]] = []  # (mission time received, finish_t)
+        self.frames_sent = 0
+        self.frames_delivered = 0
+        self.process_events = 0
+        self.claims = 0
+
+    # -- feeding --------------------------------------------------------------
+
+    def on_truth(self, m) -> None:
+        v = self.vehicles.get(m.auv)
+        if v is None:
+            return
+        if m.kind == truth_t.DETECTED:
+            self.truth.detected(m.x, m.y)
+            return
+        v.alive = True
+        v.distance_m = max(v.distance_m, m.distance_m)
+        if m.kind == truth_t.POSITION:
+            i = bisect.bisect_right(v.times, m.t)
+            if i and v.times[i - 1] == m.t:
+                v.xy[i - 1] = (m.x, m.y)
+            else:
+                v.times.insert(i, m.t)
+                v.xy.insert(i, (m.x, m.y))
+            self._retry(m.auv, m.t)
+        elif m.kind == truth_t.STOPPED and m.state == "battery_exhausted":
+            self.stop(m.auv, "battery_exhausted", m.t)
+
+    def on_finish(self, m, now: float) -> None:
+        if m.auv not in self.vehicles:
+            return
+        self.claims += 1
+        if self._sample(m.auv, m.fix_t, exact=True) is not None:
+            self._score(m, self._sample(m.auv, m.fix_t, exact=True))
+        else:
+            self.pending.append((now, m))
+
+    def on_event(self, event: dict) -> None:
+        auv = event.get("auv")
+        kind = event.get("event")
+        v = self.vehicles.get(auv) if isinstance(auv, int) else None
+        if kind == "exit" and isinstance(event.get("events"), int):
+            self.process_events += event["events"]
+        if v is None:
+            return
+        if kind == "execute":
+            v.state = str(event.get("goal"))
+        elif kind == "hold":
+            v.state = "holding"
+        elif kind == "finish":
+            v.state = f"finished {event.get('goal')}"
+        elif kind == "accomplished":
+            v.state = "accomplished"
+            self.stop(auv, "accomplished", float(event["t"]))
+        elif kind == "restored":
+            v.state = "restored"
+        elif kind == "exit" and event.get("reason") == "time_limit":
+            self.stop(auv, "time_limit", float(event["t"]))
+
+    def stop(self, auv: int, reason: str, t: float) -> None:
+        v = self.vehicles[auv]
+        if v.stop is None:
+            v.stop = reason
+            v.stopped_at = t
+            if reason != "accomplished":
+                v.state = reason
+
+    def tick(self, now: float) -> None:
+        """Check claims whose exact truth sample never came, against the nearest one."""
+        keep = []
+        for received, m in self.pending:
+            if now - received >= CLAIM_PATIENCE_S:
+                sample = self._sample(m.auv, m.fix_t, exact=False)
+                if sample is not None:
+                    self._score(m, sample)
+                    continue
+            keep.append((received, m))
+        self.pending = keep
+
+    def flush(self) -> None:
+        for _, m in self.pending:
+            sample = self._sample(m.auv, m.fix_t, exact=False)
+            if sample is not None:
+                self._score(m, sample)
+        self.pending = []
+
+    # -- scoring ------------------------------------------------------------------
+
+    def _sample(self, auv: int, t: float, exact: bool):
+        v = self.vehicles[auv]
+        i = bisect.bisect_left(v.times, t)
+        if i < len(v.times) and v.times[i] == t:
+            return v.xy[i]
+        if exact or not v.times:
+            return None
+        best = min((j for j in (i - 1, i) if 0 <= j < len(v.times)), key=lambda j: abs(v.times[j] - t))
+        return v.xy[best]
+
+    def _retry(self, auv: int, t: float) -> None:
+        if not self.pending:
+            return
+        keep = []
+        for received, m in self.pending:
+            if m.auv == auv and m.fix_t == t:
+                self._score(m, self._sample(auv, t, exact=True))
+            else:
+                keep.append((received, m))
+        self.pending = keep
+
+    def _score(self, m, true_xy) -> None:
+        loc = (m.x, m.y, m.z) if m.located else None
+        if self.truth.finished(m.auv, m.goal, m.t, true_xy, loc, m.tolerance_m, m.is_target):
+            self.vehicles[m.auv].goals.append(m.goal)
+            if self.on_achieve is not None:
+                self.on_achieve(m.t, m.auv, m.goal)
+
+    # -- results ------------------------------------------------------------------
+
+    def all_stopped(self) -> bool:
+        return all(v.stop is not None for v in self.vehicles.values())
+
+    def achieved(self) -> int:
+        return len(self.truth.achieved)
+
+    def end(self, now: float) -> list[int]:
+        """Vehicles still going at ``now`` stop for the time limit; returns their ids."""
+        late = []
+        for v in self.vehicles.values():
+            if v.stop is None:
+                self.stop(v.id, "time_limit", now)
+                late.append(v.id)
+        return late
+
+    def summary(self, wall_s: float, events: int | None = None) -> dict:
+        s = self.setup.scenario
+        self.flush()
+        stops = [v.stopped_at for v in self.vehicles.values() if v.stopped_at is not None]
+        last = max(stops) if stops else self.first_start
+        return {
+            "system": s.system,
+            "vignette": self.setup.mission.name,
+            "auvs": len(self.vehicles),
+            "comms": s.channel.success if s.channel.model != "perfect" else 1.0,
+            "channel": s.channel.model,
+            "seed": s.seed,
+            "completed": all(v.stop == "accomplished" for v in self.vehicles.values()),
+            "mission_time_s": round(last - self.first_start, 3),
+            **self.truth.metrics(),
+            "battery_exhausted": sum(1 for v in self.vehicles.values() if v.stop == "battery_exhausted"),
+            "frames_sent": self.frames_sent,
+            "frames_delivered": self.frames_delivered,
+            "events": self.process_events if events is None else events,
+            "wall_s": round(wall_s, 4),
+            "vehicles": [
+                {"id": v.id, "name": v.name, "distance_m": round(v.distance_m, 2), "stop": v.stop,
+                 "stopped_at_s": round(v.stopped_at, 3) if v.stopped_at is not None else None,
+                 "goals": list(v.goals)}
+                for v in sorted(self.vehicles.values(), key=lambda v: v.id)
+            ],
+        }
+
+    def status_line(self, now: float) -> str:
+        total = len(self.truth.static_goals) + len(self.truth.found)
+        parts = [f"t={now:7.1f} s", f"goals {self.achieved()}/{total}"]
+        for v in sorted(self.vehicles.values(), key=lambda v: v.id):
+            parts.append(f"AUV {v.id}: {v.state}")
+        return " | ".join(parts)
