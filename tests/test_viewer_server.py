@@ -14,6 +14,7 @@ from delphis.viewer import server as viewer_server
 from delphis.viewer.server import STATIC, ViewerServer, ViewerThread, plotly_js
 from delphis.viewer.source import EventStore, ViewerError, load_replay
 
+import aio
 from test_viewer_source import HEADER, tiny_events
 
 
@@ -64,7 +65,7 @@ def test_the_page_and_its_assets_are_served_locally(tmp_path):
         finally:
             await srv.stop()
 
-    page = asyncio.run(scenario())
+    page = aio.run(scenario())
     srcs = re.findall(r'(?:src|href)="([^"]+)"', page)
     assert srcs and all(s.startswith("/") or s.startswith("data:") for s in srcs), srcs
 
@@ -92,7 +93,7 @@ def test_events_are_paged(tmp_path):
         finally:
             await srv.stop()
 
-    page, info = asyncio.run(scenario())
+    page, info = aio.run(scenario())
     assert page["from"] == 100 and page["count"] == 250 and len(page["events"]) == 50
     assert page["events"][0]["x"] == 100.0 and page["done"] is True
     assert info["type"] == "hello" and info["header"]["plan"]["name"] == "Tiny" and info["count"] == 250
@@ -119,7 +120,7 @@ def test_the_websocket_sends_the_header_then_chunks_on_request(tmp_path):
             await srv.stop()
         return frames
 
-    frames = asyncio.run(scenario())
+    frames = aio.run(scenario())
     hello, chunks = frames[0], frames[1:]
     assert hello["type"] == "hello" and hello["count"] == 1000 and "events" not in hello
     assert [len(c["events"]) for c in chunks] == [300, 300, 300, 100]
@@ -150,7 +151,7 @@ def test_a_live_request_waits_for_new_events():
         finally:
             await srv.stop()
 
-    asyncio.run(scenario())
+    aio.run(scenario())
 
 
 def test_a_page_opened_before_the_header_waits_for_it():
@@ -168,7 +169,7 @@ def test_a_page_opened_before_the_header_waits_for_it():
         finally:
             await srv.stop()
 
-    asyncio.run(scenario())
+    aio.run(scenario())
 
 
 def test_a_port_in_use_is_a_clear_error(tmp_path):
@@ -183,7 +184,7 @@ def test_a_port_in_use_is_a_clear_error(tmp_path):
         finally:
             await first.stop()
 
-    asyncio.run(scenario())
+    aio.run(scenario())
 
 
 def test_a_threaded_server_feeds_a_live_source(tmp_path):
@@ -201,7 +202,7 @@ def test_a_threaded_server_feeds_a_live_source(tmp_path):
             info = json.loads(urllib.request.urlopen(vt.server.url + "api/info", timeout=5).read())
             if info["done"]:
                 break
-            asyncio.run(asyncio.sleep(0.02))
+            aio.run(asyncio.sleep(0.02))
     assert info["done"] and info["count"] == len(tiny_events()) - 1
 
 

@@ -13,6 +13,8 @@ from delphis.agent.events import encode_event, human_line
 from delphis.cli import main as cli_main
 from delphis.viewer.source import EventStore, LiveFeed, ViewerError, follow_file, load_replay, pump
 
+import aio
+
 HEADER = {"t": 0, "auv": None, "event": "run", "seed": 1, "system": "delphis", "vignette": "mcm",
           "plan": {"name": "Tiny", "origin": [56.0, -3.0, 0.0], "goals": [
               {"name": "Tiny", "parent": None, "leaf": False, "kind": None, "x": None, "y": None, "z": None,
@@ -174,7 +176,7 @@ def test_pump_drains_any_live_source_into_the_store(kind):
         await asyncio.wait_for(waiter, 1)
         return store
 
-    store = asyncio.run(scenario())
+    store = aio.run(scenario())
     assert store.done and store.count == len(events) - 1 and store.header is not None
     assert store.problems == []
 
@@ -189,7 +191,7 @@ def test_a_failing_live_source_is_reported_not_fatal():
         await asyncio.wait_for(pump(broken(), store), 5)
         return store
 
-    store = asyncio.run(scenario())
+    store = aio.run(scenario())
     assert store.done and "bus went away" in str(store.problems[-1]) and store.header is not None
 
 
@@ -215,7 +217,7 @@ def test_follow_file_yields_lines_as_they_are_written(tmp_path):
         await asyncio.wait_for(task, 5)  # stops after the end event
         return got
 
-    got = asyncio.run(scenario())
+    got = aio.run(scenario())
     assert [e["event"] for e in got] == [e["event"] for e in events]
 
 

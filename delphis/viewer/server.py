@@ -133,14 +133,12 @@ class ViewerServer:
             if self.store.header is None and not self.store.done:
                 await ws.send_str(json.dumps({"type": "status",
                                               "message": "waiting for the run header from the fleet"}))
-                waiting = asyncio.create_task(self.store.wait_header())
-                reader = asyncio.create_task(ws.receive())
-                await asyncio.wait({waiting, reader}, return_when=asyncio.FIRST_COMPLETED)
-                if not waiting.done():
-                    waiting.cancel()
-                    reader.cancel()
-                    return ws
-                reader.cancel()
+                # Poll rather than read the socket meanwhile: a cancelled receive() leaves an
+                # aiohttp WebSocket unreadable, and the page only speaks after the hello anyway.
+                while self.store.header is None and not self.store.done:
+                    await self.store.wait_beyond(self.store.count, timeout=1.0)
+                    if ws.closed:
+                        return ws
             await ws.send_str(json.dumps(self.store.hello()))
             async for msg in ws:
                 if msg.type != WSMsgType.TEXT:
