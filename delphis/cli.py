@@ -18,7 +18,10 @@ from delphis.errors import DelphisError
 COMMAND_MODULES = [
     "delphis.viewer.commands",
     "delphis.plan.commands",
+    "delphis.comms.commands",
     "delphis.sim.commands",
+    "delphis.experiments.commands",
+    "delphis.deploy.commands",
 ]
 
 

@@ -1,0 +1,157 @@
+"""How coordination cost and efficiency scale with fleet size, up to 50 vehicles on an enlarged MCM plan.
+
+    .venv/bin/python benchmarks/bench_scale.py                 # 1..50 AUVs, 100 legs, 100 % and 50 % comms
+    .venv/bin/python benchmarks/bench_scale.py --sizes 1,5,10 --comms 1.0
+
+Every mission is one campaign run (same keys and seeds as ``delphis campaign
+--vignettes mcm --systems delphis --legs 100 ...``), run in this process so
+that the benchmark can count and time every call of the one decision function,
+:func:`delphis.agent.selection.select_goal`, by its caller: the agent's own
+decision, the mission monitor, and the AUV monitor predicting a silent peer.
+The wrapping is this script's alone; nothing in DELPHIS is changed. It also
+times ``Agent.on_report`` (the merge of one received status report) and
+counts how many deliveries carried a history identical to that peer's
+previous report (work a listener could skip).
+
+Columns: wall time, simulated mission time, status-report deliveries,
+select_goal calls per vehicle, microseconds per select_goal call, share of
+wall time spent in on_report, the fleet's time efficiency T(1)/(n T(n)) at
+100 % comms, and the thesis efficiency (eq. 5) at the lower rate against the
+100 % baseline of the same fleet size.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import delphis.agent.agent as agent_mod  # noqa: E402
+import delphis.agent.monitor as monitor_mod  # noqa: E402
+import delphis.agent.prediction as prediction_mod  # noqa: E402
+from delphis.agent.selection import select_goal as real_select_goal  # noqa: E402
+from delphis.experiments.campaign import CampaignSpec, _run, parse_auvs, parse_comms, scenario_for  # noqa: E402
+from delphis.experiments.metrics import efficiency  # noqa: E402
+from delphis.sim.run import simulate  # noqa: E402
+
+
+class Meter:
+    def __init__(self):
+        self.calls = defaultdict(int)
+        self.seconds = defaultdict(float)
+        self.reports = 0
+        self.report_s = 0.0
+        self.unchanged = 0
+        self._last: dict[tuple[int, int], tuple] = {}
+
+    def reset(self):
+        self.__init__()
+
+    def counting(self, caller: str):
+        def select_goal(board, me):
+            t0 = time.perf_counter()
+            try:
+                return real_select_goal(board, me)
+            finally:
+                self.seconds[caller] += time.perf_counter() - t0
+                self.calls[caller] += 1
+
+        return select_goal
+
+
+METER = Meter()
+_real_on_report = agent_mod.Agent.on_report
+
+
+def _timed_on_report(self, report):
+    t0 = time.perf_counter()
+    try:
+        return _real_on_report(self, report)
+    finally:
+        METER.report_s += time.perf_counter() - t0
+        METER.reports += 1
+        key = (self.auv, report.auv)
+        history = (report.completed, report.targets)
+        if METER._last.get(key) == history:
+            METER.unchanged += 1
+        METER._last[key] = history
+
+
+def install() -> None:
+    agent_mod.select_goal = METER.counting("decide")
+    monitor_mod.select_goal = METER.counting("monitor")
+    prediction_mod.select_goal = METER.counting("predict")
+    agent_mod.Agent.on_report = _timed_on_report
+
+
+def mission(spec: CampaignSpec, n: int, comms: float) -> dict:
+    run = _run("mcm", "delphis", n, comms, 1, spec.tag())
+    METER.reset()
+    t0 = time.perf_counter()
+    s = simulate(scenario_for(run, spec))
+    wall = time.perf_counter() - t0
+    calls = sum(METER.calls.values())
+    return {"n": n, "comms": comms, "wall_s": wall, "summary": s, "calls": dict(METER.calls),
+            "us_per_call": 1e6 * sum(METER.seconds.values()) / calls if calls else 0.0,
+            "report_share": METER.report_s / wall if wall else 0.0, "reports": METER.reports,
+            "unchanged": METER.unchanged / METER.reports if METER.reports else 0.0}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--sizes", default="1,5,10,25,50")
+    p.add_argument("--comms", default="1.0,0.5", help="the first is the baseline rate (should be 1.0)")
+    p.add_argument("--legs", type=int, default=100)
+    p.add_argument("--limit", type=float, default=40000.0, help="time limit and endurance, simulated s")
+    args = p.parse_args(argv)
+    sizes, rates = parse_auvs(args.sizes), parse_comms(args.comms)
+    spec = CampaignSpec(vignettes=("mcm",), systems=("delphis",), auvs=sizes, comms=rates, trials=1,
+                        legs=args.legs, time_limit_s=args.limit, endurance_s=args.limit)
+    install()
+    print(f"# bench_scale: MCM with {args.legs} legs, DELPHIS, sizes {list(sizes)}, comms {list(rates)}")
+    print(f"# machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
+          f"Python {platform.python_version()}, load average {os.getloadavg()[0]:.1f}")
+    print(f"{'AUVs':>4} {'comms':>5} {'done':>4} {'wall s':>8} {'mission':>8} {'deliveries':>10} "
+          f"{'sel/AUV':>8} {'us/sel':>7} {'own':>6} {'monitor':>7} {'predict':>7} {'on_report':>9} "
+          f"{'same hist':>9} {'redund':>6} {'missed':>6} {'T1/nTn':>6} {'eff %':>6}")
+    baseline: dict[int, float] = {}
+    t1 = None
+    for n in sizes:
+        for c in rates:
+            r = mission(spec, n, c)
+            s = r["summary"]
+            if c == rates[0]:
+                baseline[n] = s["mission_time_s"]
+                if n == 1:
+                    t1 = s["mission_time_s"]
+            fleet_eff = f"{t1 / (n * s['mission_time_s']):.2f}" if t1 and c == rates[0] else ""
+            eff = efficiency(s, baseline[n]).efficiency
+            calls = r["calls"]
+            print(f"{n:>4} {c:>5.2f} {'yes' if s['completed'] else 'NO':>4} {r['wall_s']:>8.1f} "
+                  f"{s['mission_time_s']:>8.0f} {s['frames_delivered']:>10} "
+                  f"{sum(calls.values()) / n:>8.0f} {r['us_per_call']:>7.0f} {calls.get('decide', 0):>6} "
+                  f"{calls.get('monitor', 0):>7} {calls.get('predict', 0):>7} {r['report_share']:>8.0%} "
+                  f"{r['unchanged']:>8.0%} {s['goals_redundant']:>6} {s['goals_missed']:>6} {fleet_eff:>6} "
+                  f"{eff:>6.0f}", flush=True)
+            if n == max(sizes) and c == rates[0]:
+                big = (n, s, r)
+    n, s, r = big
+    total_calls = sum(r["calls"].values())
+    print()
+    print(f"{n} vehicles, {args.legs}-leg plan ({s['goals_total']} goals) at {100 * rates[0]:.0f} % comms: "
+          f"{'completed' if s['completed'] else 'DID NOT COMPLETE'} in {s['mission_time_s']:.0f} simulated s, "
+          f"{r['wall_s']:.1f} s wall; {total_calls} goal-selection decisions, "
+          f"{r['us_per_call']:.0f} us each ({r['us_per_call'] / 1000:.2f} ms); "
+          f"{r['reports']} report deliveries took {r['report_share']:.0%} of the wall time, "
+          f"{r['unchanged']:.0%} of them repeating the sender's previous history.")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,81 @@
+"""``delphis campaign``: the thesis's experiment grid, seeded, resumable and parallel."""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+from delphis.experiments.campaign import (
+    DEFAULT_SYSTEMS, VIGNETTES, CampaignSpec, parse_auvs, parse_comms, parse_names, run_campaign,
+)
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "campaign", help="run the thesis experiment grid and write CSVs, plots and a report",
+        description="Run every mission of a grid (vignettes x systems x fleet sizes x communication rates x "
+                    "trials), seeded from each run's cell and trial. The defaults are the thesis's grid "
+                    "(6.5.4) plus single-vehicle runs. Interrupt with Ctrl-C and rerun the same command to "
+                    "resume. See docs/campaigns.md.")
+    p.add_argument("--vignettes", default=",".join(VIGNETTES), help="comma-separated (default mcm,pipeline)")
+    p.add_argument("--systems", default=",".join(DEFAULT_SYSTEMS),
+                   help=f"comma-separated (default {','.join(DEFAULT_SYSTEMS)}); 'single' always flies 1 vehicle")
+    p.add_argument("--auvs", default="1-4", help="fleet sizes: 1-4, 10,25,50 or a mix (default 1-4)")
+    p.add_argument("--comms", default="1.0:0.1:0.1",
+                   help="communication rates: START:STOP:STEP inclusive, or a list (default 1.0:0.1:0.1)")
+    p.add_argument("--trials", type=int, default=10, help="trials per cell (default 10)")
+    p.add_argument("--out", type=Path, default=Path("campaign-results"), help="results directory")
+    p.add_argument("--workers", type=int, default=None,
+                   help=f"local worker processes (default: the number of CPUs, {os.cpu_count()})")
+    p.add_argument("--dask", metavar="ADDRESS", help="run on a Dask distributed scheduler at ADDRESS instead")
+    p.add_argument("--batch-size", type=int, default=None, help="missions per task (default: up to 25)")
+    p.add_argument("--legs", type=int, help="enlarge the vignettes: number of legs (MCM) or sub-legs per track")
+    p.add_argument("--leg-length", type=float, help="leg length in metres")
+    p.add_argument("--spacing", type=float, help="leg spacing in metres")
+    p.add_argument("--time-limit", type=float, help="simulated time limit per mission in seconds (default 7200)")
+    p.add_argument("--endurance", type=float, help="battery endurance of every vehicle in seconds (default 7200)")
+    p.add_argument("--seed", type=int, default=0, help="campaign seed mixed into every run's seed (default 0)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-report", action="store_true", help="write runs.csv and summary.csv only (no plots, no report)")
+    p.add_argument("--report-only", action="store_true",
+                   help="only redraw the plots and rewrite the report from DIR's runs.csv and summary.csv")
+    p.set_defaults(func=cmd_campaign)
+
+
+def spec_from_args(args) -> CampaignSpec:
+    return CampaignSpec(
+        vignettes=parse_names(args.vignettes), systems=parse_names(args.systems), auvs=parse_auvs(args.auvs),
+        comms=parse_comms(args.comms), trials=args.trials, legs=args.legs, leg_length_m=args.leg_length,
+        spacing_m=args.spacing, time_limit_s=args.time_limit, endurance_s=args.endurance, seed=args.seed)
+
+
+def cmd_campaign(args) -> int:
+    if args.report_only:
+        from delphis.errors import DelphisError
+        from delphis.experiments.report import write_report
+
+        for name in ("runs.csv", "summary.csv"):
+            if not (args.out / name).is_file():
+                raise DelphisError(f"{args.out / name} not found: run the campaign first")
+        md, page = write_report(args.out)
+        print(f"report: {md}\n        {page}")
+        return 0
+    spec = spec_from_args(args)
+    if args.workers is not None and args.workers < 1:
+        from delphis.errors import DelphisError
+
+        raise DelphisError("--workers must be at least 1")
+    result = run_campaign(spec, args.out, workers=args.workers, dask=args.dask, batch_size=args.batch_size,
+                          progress=not args.no_progress, report=not args.no_report)
+    rate = f"{result.runs_per_s:.1f} runs/s" if result.ran else "nothing to run"
+    speedup = result.simulated_s / result.wall_s if result.wall_s > 0 else 0.0
+    print(f"{result.total} runs ({result.reused} reused, {result.ran} run now) in {result.wall_s:.1f} s: {rate}, "
+          f"{speedup:,.0f} simulated s per wall s")
+    for name in ("runs.csv", "summary.csv") + (() if args.no_report else ("report.md", "report.html")):
+        print(f"  {args.out / name}")
+    if result.errors:
+        print(f"{len(result.errors)} run(s) failed; first: {result.errors[0]['key']}: {result.errors[0]['error']}",
+              file=sys.stderr)
+        return 1
+    return 0
