@@ -64,8 +64,9 @@ def test_an_agent_driven_by_hand_through_its_ports():
     clock.run(until=4.5)
     assert agent.state == IN_PROGRESS and agent.goal == "W0"
     assert pilot.commands == [("goto", 0.0, 10.0)]
-    # Beacons at 0, 2 and 4 s; the first decision waited for the second (one listening period).
-    assert [r.current_goal for r in modem.sent] == [None, None, "W0"] and modem.sent[0].auv == 7
+    # Beacons at 0, 2 and 4 s. The first decision waited one listening period and was made in
+    # the agent's beacon slot, just before the second beacon, which announces it.
+    assert [r.current_goal for r in modem.sent] == [None, "W0", "W0"] and modem.sent[0].auv == 7
     agent.on_nav(NavFix(4.6, 0.2, 9.5))  # arrived within tolerance
     assert pilot.commands[-1] == ("goto", 10.0, 10.0)
     # A detection appears: a higher-priority investigation pre-empts W1.

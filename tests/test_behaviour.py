@@ -66,13 +66,13 @@ def executes(log, auv):
 
 # -- Figure 8.3: correct prediction during a blackout ------------------------------------------
 
-FIG_8_3 = {"A": (10.0, 0.0), "B": (30.0, 0.0), "C": (20.0, 0.0), "D": (-5.0, 0.0)}
+FIG_8_3 = {"A": (10.0, 0.0), "B": (30.0, 0.0), "C": (20.0, 0.0), "D": (-10.0, 0.0)}
 
 
 def test_prediction_during_blackout_steers_the_choice_figure_8_3():
     # Blue (1) heads for A, red (2) for B; then the channel fails. Blue predicts that red
     # finished B and took C (the closest to red), so after A blue takes D although C is closer.
-    summary, log = run(line_plan(FIG_8_3), [vehicle(1, 4, 0), vehicle(2, 33, 0)], outages=[(1.0, 120.0)])
+    summary, log = run(line_plan(FIG_8_3), [vehicle(1, 1, 0), vehicle(2, 33, 0)], outages=[(5.0, 120.0)])
     assert executes(log, 1)[:2] == ["A", "D"]
     assert executes(log, 2)[:2] == ["B", "C"]
     predicted_next = first(log, "predict", auv=1, peer=2, next="C")
@@ -86,7 +86,7 @@ def test_prediction_during_blackout_steers_the_choice_figure_8_3():
 
 
 def test_without_prediction_the_same_blackout_causes_a_redundant_goal():
-    summary, log = run(line_plan(FIG_8_3), [vehicle(1, 4, 0), vehicle(2, 33, 0)], outages=[(1.0, 120.0)],
+    summary, log = run(line_plan(FIG_8_3), [vehicle(1, 1, 0), vehicle(2, 33, 0)], outages=[(5.0, 120.0)],
                        system="unoptimised")
     assert executes(log, 1)[:2] == ["A", "C"]
     assert first(log, "predict") is None
@@ -97,7 +97,7 @@ def test_a_false_prediction_rolls_back_when_the_real_report_arrives():
     # prediction-failure predicts twice as fast as reality: the predicted completion of red's
     # goal comes too early; red's next real report still shows it on that goal, so it rolls back.
     plan = line_plan({"A": (0.0, 60.0), "B": (40.0, 60.0)})
-    _, log = run(plan, [vehicle(1, 0, 0), vehicle(2, 40, 0)], outages=[(1.0, 70.0)],
+    _, log = run(plan, [vehicle(1, 0, 0), vehicle(2, 40, 0)], outages=[(5.0, 70.0)],
                  system="prediction-failure")
     wrong = first(log, "predict", auv=1, peer=2, goal="B")
     assert wrong is not None
@@ -111,7 +111,9 @@ def test_a_false_prediction_rolls_back_when_the_real_report_arrives():
 
 def test_two_vehicles_on_one_goal_the_farther_breaks_off_figure_8_4():
     plan = line_plan({"G1": (0.0, 20.0), "G2": (20.0, 40.0)})
-    summary, log = run(plan, [vehicle(1, 0, 0), vehicle(2, 4, 0)], outages=[(0.0, 14.0)])
+    # Beacons share the cycle (AUV 1 at 0 s, AUV 2 at 1.5 s): the channel returns just before
+    # AUV 2's slot, so AUV 1 hears of the clash first and keeps; then AUV 2 hears and yields.
+    summary, log = run(plan, [vehicle(1, 0, 0), vehicle(2, 4, 0)], outages=[(0.0, 12.5)])
     assert executes(log, 1)[0] == "G1" and executes(log, 2)[0] == "G1"  # chosen blind
     keep = first(log, "conflict", auv=1, peer=2, goal="G1")
     yielded = first(log, "conflict", auv=2, peer=1, goal="G1")
@@ -140,7 +142,7 @@ def locked_legs() -> Plan:
 def test_a_vehicle_already_inside_an_execution_lock_keeps_it():
     # Blind at first: 1 starts Leg 0 at W0 and is inside the lock when the channel returns;
     # 2 went for W1 (its nearest) in the same lock and is closer to its goal, but must break off.
-    summary, log = run(locked_legs(), [vehicle(1, 0, -2), vehicle(2, 0, 47)], outages=[(0.0, 11.0)])
+    summary, log = run(locked_legs(), [vehicle(1, 0, -2), vehicle(2, 0, 47)], outages=[(0.0, 10.0)])
     assert executes(log, 1)[:2] == ["W0", "W1"]
     assert executes(log, 2)[0] == "W1"
     assert first(log, "conflict", auv=1, peer=2, goal="Leg 0")["decision"] == "keep"
@@ -220,6 +222,6 @@ def test_a_late_joining_vehicle_is_brought_up_to_date_by_one_report():
 
 @pytest.mark.parametrize("system", ["delphis", "unoptimised", "prediction-failure"])
 def test_variants_are_configuration_of_one_agent(system):
-    summary, log = run(line_plan(FIG_8_3), [vehicle(1, 4, 0), vehicle(2, 33, 0)], system=system)
+    summary, log = run(line_plan(FIG_8_3), [vehicle(1, 1, 0), vehicle(2, 33, 0)], system=system)
     assert summary["completed"]
     assert summary["system"] == system

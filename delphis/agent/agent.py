@@ -89,7 +89,9 @@ class Agent:
         listen = self.config.listen_s
         if listen is None:
             listen = self.config.broadcast_interval_s
-        self._beacon_timer = self.clock.call_later(0.0, self._beacon)
+        offset = self.config.beacon_offset_s
+        self._beacon_timer = self.clock.call_later(offset, self._beacon)
+        self._decide_from = self.started_at + offset + listen - 1e-9
         self._tick_origin = self.started_at + listen
         self._tick_k = 0
         self._ticked_k = -1
@@ -165,6 +167,30 @@ class Agent:
         if logging:
             self._emit("receive", **{"from": report.auv}, x=report.x, y=report.y,
                        current=report.current_goal)
+        board = self.board
+        current = None
+        if report.current_goal is not None:
+            try:
+                current = board.resolve(report.current_goal)
+            except BoardError:
+                current = None
+        # A peer repeats its history in every beacon. When it is the history already merged
+        # from that peer (and nothing merged since has been rolled back, and there is no
+        # prediction about the peer to check) there is nothing new to learn from it.
+        rec = self.fleet.peers[report.auv]
+        key = (report.completed, report.targets, board.retractions)
+        if key != rec.merged_key or board.predictions_about(report.auv):
+            self._merge_history(report, current, now)
+            rec.merged_key = (report.completed, report.targets, board.retractions)
+        self.board.set_current(report.auv, current)
+        if self.config.monitor:
+            self.mission_monitor.check_conflict(report, current)
+        self._reconsider()
+        if self.config.prediction and self.state != ACCOMPLISHED:
+            self._schedule_tick()  # the peer's silence deadline moved
+
+    def _merge_history(self, report: StatusReport, current: str | None, now: float) -> None:
+        """Merge a peer's completed goals and targets into the board (5.5.4)."""
         for target in report.targets:
             name, new = self.board.learn_target(target, self.config.merge_radius_m)
             if new:
@@ -181,12 +207,6 @@ class Agent:
                 completed.add(board.resolve(raw))
             except BoardError:
                 continue  # a goal this plan cannot know yet (e.g. a target in a later page)
-        current = None
-        if report.current_goal is not None:
-            try:
-                current = self.board.resolve(report.current_goal)
-            except BoardError:
-                current = None
         # Real data replaces predictions (5.5.5); a predicted completion it contradicts rolls back.
         for goal in self.board.predictions_about(report.auv):
             contradicted = goal == current or (report.covers_goal(goal) and goal not in completed)
@@ -202,12 +222,6 @@ class Agent:
             if was is None:
                 self._emit("complete", goal=goal, provenance="reported", by=report.auv)
                 self._journal({"kind": "done", "goal": goal, "by": report.auv})
-        self.board.set_current(report.auv, current)
-        if self.config.monitor:
-            self.mission_monitor.check_conflict(report, current)
-        self._reconsider()
-        if self.config.prediction and self.state != ACCOMPLISHED:
-            self._schedule_tick()  # the peer's silence deadline moved
 
     # -- beacon and tick -----------------------------------------------------------
 
@@ -235,6 +249,10 @@ class Agent:
     def _beacon(self) -> None:
         if not self.running:
             return
+        if self.state in (FINISHED, HOLDING) and self.clock.now() >= self._decide_from:
+            # An idle vehicle chooses in its own slot, just before it transmits: its choice is
+            # announced at once, and idle vehicles never choose at the same moment (5.5.3).
+            self._decide()
         report = self.status_report()
         self._emit("send", x=self.x, y=self.y, current=self.goal)
         self.acoustic.broadcast(report)
@@ -250,7 +268,7 @@ class Agent:
                 self.auv_monitor.predict()
             if self.config.monitor and self.state == IN_PROGRESS:
                 self.mission_monitor.check_better_goal()
-            if self.state != IN_PROGRESS:
+            if self.state == BREAK:
                 self._decide()
         if self.state != ACCOMPLISHED:
             self._schedule_tick()
@@ -301,6 +319,10 @@ class Agent:
         if self.state == IN_PROGRESS:
             if self.config.monitor:
                 self.mission_monitor.check_better_goal()
+        elif self.state in (FINISHED, HOLDING):
+            if self.board.mission_complete():
+                self._accomplish()
+            # otherwise the vehicle chooses in its next beacon slot
         else:
             self._decide()
 

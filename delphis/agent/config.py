@@ -19,6 +19,9 @@ class AgentConfig:
     speed_mps: float = 0.5
     payloads: tuple[str, ...] = ("sidescan", "camera")
     broadcast_interval_s: float = 3.0
+    # This vehicle's slot in the beacon cycle (acoustic TDMA). Idle vehicles decide in their
+    # own slot, just before transmitting, so no two of them ever choose at the same moment.
+    beacon_offset_s: float = 0.0
     tick_s: float = 1.0
     # Listen this long after starting before the first decision, so that peers' beacons
     # (and, for a late joiner, the mission so far) are known first. None: one beacon interval.
@@ -35,6 +38,8 @@ class AgentConfig:
     def __post_init__(self):
         if not 1 <= self.auv <= 255:
             raise AgentError(f"vehicle id {self.auv} is outside 1..255")
+        if not 0 <= self.beacon_offset_s < self.broadcast_interval_s:
+            raise AgentError(f"vehicle {self.auv}: beacon offset must lie within the beacon interval")
         if self.broadcast_interval_s <= 0 or self.tick_s <= 0:
             raise AgentError(f"vehicle {self.auv}: broadcast interval and tick must be positive")
         if self.speed_mps <= 0:

@@ -33,6 +33,7 @@ class PeerRecord:
     pred_leg: tuple | None = None
     pred_version: int = -1  # board version when the estimate was last advanced
     pred_until: float = 0.0  # nothing to do for this peer before then, if the board is unchanged
+    merged_key: tuple | None = None  # the history last merged from this peer's reports
 
     def position(self) -> tuple[float, float]:
         if self.predicting:

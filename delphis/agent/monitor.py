@@ -70,6 +70,9 @@ class MissionMonitor:
         over = shared[0] if shared else goal
         if mine < theirs:
             agent._emit("conflict", goal=over, peer=report.auv, decision="keep")
+            # The peer ranks the two of us the same way and breaks off: until it says what it
+            # does instead, it no longer holds the goal (or lock) we keep.
+            agent.board.set_current(report.auv, None)
             return
         agent._emit("conflict", goal=over, peer=report.auv, decision="yield")
         agent.abort(f"conflict with AUV {report.auv}")

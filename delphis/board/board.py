@@ -110,6 +110,7 @@ class Board:
         self.on_change = None  # called after every such change (the agent uses it to wake up)
         self._constrained = False
         self._predicted = 0  # how many done facts are predictions
+        self.retractions = 0  # how many times facts were rolled back
         self._available: tuple[int, list[str]] | None = None
         self._build()
 
@@ -260,6 +261,7 @@ class Board:
         Returns the names whose done facts were removed, in order.
         """
         removed: list[str] = []
+        self.retractions += 1
         pending = [name]
         while pending:
             n = pending.pop(0)

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-from delphis.agent.agent import ACCOMPLISHED, HOLDING, IN_PROGRESS
+from delphis.agent.agent import ACCOMPLISHED, FINISHED, HOLDING, IN_PROGRESS
 from delphis.agent.config import AgentConfig
 from delphis.board.board import Provenance
 from delphis.comms.report import StatusReport
@@ -208,6 +208,14 @@ class StoplightController(AgentController):
             self.acknowledged.update(report.completed)
         super().on_report(report)
 
+    def _reconsider(self) -> None:
+        # A stoplight opens the moment the awaited report is heard: the script's own rule,
+        # unlike an idle DELPHIS vehicle, which chooses in its beacon slot.
+        if self.state in (FINISHED, HOLDING) and self.clock.now() >= self._decide_from:
+            self._decide()
+        else:
+            super()._reconsider()
+
     # -- the script replaces goal selection ------------------------------------
 
     def _done_here(self, leaf: str) -> bool:
@@ -287,7 +295,7 @@ class StoplightSystem:
 
     def controller(self, ctx: ControllerContext):
         scripts = write_scripts(ctx.plan, ctx.fleet)
-        cfg = agent_config(ctx.spec, prediction=False, monitor=False)
+        cfg = agent_config(ctx.spec, ctx.fleet, prediction=False, monitor=False)
         return StoplightController(cfg, ctx.plan, ctx.clock, ctx.vehicle, ctx.acoustic, ctx.log,
                                    scripts[ctx.spec.id], journal=ctx.journal, on_finish=ctx.on_finish)
 

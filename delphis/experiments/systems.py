@@ -55,9 +55,18 @@ class System(Protocol):
     def controller(self, ctx: ControllerContext): ...
 
 
-def agent_config(spec, **overrides) -> AgentConfig:
+def beacon_slot(spec, fleet) -> float:
+    """Acoustic TDMA: the fleet shares the beacon interval in id order, one slot per vehicle."""
+    ids = sorted(s.id for s in fleet) if fleet else [spec.id]
+    if spec.id not in ids:
+        ids = sorted(ids + [spec.id])
+    return ids.index(spec.id) * spec.broadcast_interval_s / len(ids)
+
+
+def agent_config(spec, fleet=None, **overrides) -> AgentConfig:
     cfg = AgentConfig(auv=spec.id, name=spec.name, vehicle_type=spec.type, speed_mps=spec.speed_mps,
-                      payloads=tuple(spec.payloads), broadcast_interval_s=spec.broadcast_interval_s)
+                      payloads=tuple(spec.payloads), broadcast_interval_s=spec.broadcast_interval_s,
+                      beacon_offset_s=beacon_slot(spec, fleet))
     return replace(cfg, **overrides) if overrides else cfg
 
 
@@ -77,7 +86,7 @@ class DelphisSystem:
         return list(vehicles)
 
     def controller(self, ctx: ControllerContext):
-        cfg = variant(agent_config(ctx.spec, merge_radius_m=ctx.merge_radius_m), self.name)
+        cfg = variant(agent_config(ctx.spec, ctx.fleet, merge_radius_m=ctx.merge_radius_m), self.name)
         return AgentController(cfg, ctx.plan, ctx.clock, ctx.vehicle, ctx.acoustic, ctx.log,
                                journal=ctx.journal, on_finish=ctx.on_finish)
 
