@@ -69,6 +69,8 @@ class Agent:
         self._tick_k = 0
         self._ticked_k = -1
         self._history_cache = None
+        self._decide_from = 0.0
+        self._in_lock_cache: tuple = (None, False)
         self._beacon_timer = None
         self._tick_timer = None
         self.running = False
@@ -122,25 +124,31 @@ class Agent:
 
     def in_lock(self) -> bool:
         """True when this vehicle has started the execution lock its current goal is in."""
-        if self.goal is None or self.goal not in self.plan:
+        if self.goal is None or not self.committed:
             return False
-        locks = set(self.plan.execution_locks(self.goal)) | set(self.plan.completion_locks(self.goal))
-        return any(c in locks for c in self._live_commitments())
+        key = (self.goal, self.committed, self.board.version)
+        if self._in_lock_cache[0] != key:
+            locks = set(self.plan.execution_locks(self.goal)) | set(self.plan.completion_locks(self.goal))
+            self._in_lock_cache = (key, any(c in locks for c in self._live_commitments()))
+        return self._in_lock_cache[1]
 
     # -- handlers ----------------------------------------------------------------
 
     def on_nav(self, fix: NavFix) -> None:
+        t, x, y, z, heading, _speed, battery = fix
         last = self._last_fix
         if last is not None:
-            self.odometer += math.hypot(fix.x - last.x, fix.y - last.y)
+            self.odometer += math.hypot(x - last[1], y - last[2])
         self._last_fix = fix
-        self.x, self.y, self.z = fix.x, fix.y, fix.z
-        self.heading = fix.heading_deg
-        self.battery = fix.battery_fraction
+        self.x = x
+        self.y = y
+        self.z = z
+        self.heading = heading
+        self.battery = battery
         self.has_fix = True
         target = self._target
         if target is not None and self._hold_timer is None \
-                and math.hypot(fix.x - target[0], fix.y - target[1]) <= target[2]:
+                and math.hypot(x - target[0], y - target[1]) <= target[2]:
             self._check_arrival()
 
     def on_detection(self, det: Detection) -> None:
@@ -162,6 +170,8 @@ class Agent:
             return
         now = self.clock.now()
         logging = self.log.enabled
+        known = self.fleet.peers.get(report.auv)
+        was_predicting = known is not None and known.predicting
         if self.fleet.update(report, now) and logging:
             self._emit("register", peer=report.auv)
         if logging:
@@ -186,8 +196,12 @@ class Agent:
         if self.config.monitor:
             self.mission_monitor.check_conflict(report, current)
         self._reconsider()
-        if self.config.prediction and self.state != ACCOMPLISHED:
-            self._schedule_tick()  # the peer's silence deadline moved
+        if self.config.prediction and self.state != ACCOMPLISHED and (
+                was_predicting or self._tick_timer is None):
+            # A report from a peer that was not being predicted only pushes its silence
+            # deadline later, so a pending tick is early enough. One that was predicted may
+            # have been what the pending tick was for, and now falls silent sooner than that.
+            self._schedule_tick()
 
     def _merge_history(self, report: StatusReport, current: str | None, now: float) -> None:
         """Merge a peer's completed goals and targets into the board (5.5.4)."""

@@ -101,6 +101,7 @@ class Board:
         self._depmet: dict[str, bool] = {}
         self._open: dict[str, bool] = {}
         self._cond_rev: dict[str, set[str]] = {}
+        self._conditions: dict[str, object] = {}  # each goal's effective condition
         self._dep_rev: dict[str, set[str]] = {}
         self._msg_rev: dict[str, set[str]] = {}
         self._dep_msg_rev: dict[str, set[str]] = {}
@@ -109,7 +110,7 @@ class Board:
         self.version = 0
         self.on_change = None  # called after every such change (the agent uses it to wake up)
         self._constrained = False
-        self._predicted = 0  # how many done facts are predictions
+        self._predicted: dict[int | None, set[str]] = {}  # predicted done facts, by vehicle
         self.retractions = 0  # how many times facts were rolled back
         self._available: tuple[int, list[str]] | None = None
         self._build()
@@ -119,13 +120,14 @@ class Board:
     def _index_goal(self, goal: Goal) -> None:
         if goal.constraints:
             self._constrained = True
-        for ref in expr_refs(goal.effective_condition()):
+        condition = self._conditions[goal.name] = goal.effective_condition()
+        for ref in expr_refs(condition):
             if ref != THIS:
                 self._cond_rev.setdefault(ref, set()).add(goal.name)
         for ref in expr_refs(goal.dependency):
             # A dependency on "this" changes when the goal's own completion does.
             self._dep_rev.setdefault(goal.name if ref == THIS else ref, set()).add(goal.name)
-        for m in expr_messages(goal.effective_condition()):
+        for m in expr_messages(condition):
             self._msg_rev.setdefault(m, set()).add(goal.name)
         for m in expr_messages(goal.dependency):
             self._dep_msg_rev.setdefault(m, set()).add(goal.name)
@@ -147,7 +149,7 @@ class Board:
     # -- evaluation of one goal ----------------------------------------------
 
     def _eval_complete(self, goal: Goal) -> bool:
-        return evaluate(goal.effective_condition(), self._complete_of, self.messages,
+        return evaluate(self._conditions[goal.name], self._complete_of, self.messages,
                         goal.name in self.done)
 
     def _complete_of(self, name: str) -> bool:
@@ -233,12 +235,11 @@ class Board:
         if old is not None:
             if status < old:
                 self.done[name] = status  # better provenance, same state
-                if old.provenance is Provenance.PREDICTED and status.provenance is not Provenance.PREDICTED:
-                    self._predicted -= 1
+                self._untrack(name, old)
+                self._track(name, status)
             return False
         self.done[name] = status
-        if status.provenance is Provenance.PREDICTED:
-            self._predicted += 1
+        self._track(name, status)
         self._changed()
         changed_c, changed_d = self._refresh([name], [name])
         return bool(changed_c or changed_d)
@@ -267,8 +268,7 @@ class Board:
             n = pending.pop(0)
             if n not in self.done:
                 continue
-            if self.done.pop(n).provenance is Provenance.PREDICTED:
-                self._predicted -= 1
+            self._untrack(n, self.done.pop(n))
             self._changed()
             removed.append(n)
             _, changed_d = self._refresh([n], [n])
@@ -287,12 +287,20 @@ class Board:
             return []
         return self.retract(name)
 
+    def _track(self, name: str, status: Status) -> None:
+        if status.provenance is Provenance.PREDICTED:
+            self._predicted.setdefault(status.auv, set()).add(name)
+
+    def _untrack(self, name: str, status: Status) -> None:
+        if status.provenance is Provenance.PREDICTED:
+            self._predicted[status.auv].discard(name)
+
     def predictions_about(self, auv: int) -> list[str]:
-        if not self._predicted:
+        """Goals this board holds done only because it predicted that ``auv`` did them."""
+        names = self._predicted.get(auv)
+        if not names:
             return []
-        return sorted((n for n, s in self.done.items()
-                       if s.provenance is Provenance.PREDICTED and s.auv == auv),
-                      key=self.plan.goal_id)
+        return sorted(names, key=self.plan.goal_id)
 
     # -- targets -------------------------------------------------------------
 
@@ -318,6 +326,7 @@ class Board:
         parent = self.plan.parent(goal.name)
         # The parent's default condition now includes the new goal.
         self._cond_rev.setdefault(goal.name, set()).add(parent.name)
+        self._conditions[parent.name] = parent.effective_condition()
         self._complete[goal.name] = self._eval_complete(goal)
         self._depmet[goal.name] = self._eval_dep(goal)
         self._open[goal.name] = False

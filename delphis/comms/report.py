@@ -9,28 +9,62 @@ up to date (5.5.4). Codecs in this package turn it into bytes; the compact
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 from delphis.plan.model import Target
 
+_FIELDS = ("auv", "vehicle_type", "t", "x", "y", "z", "speed_mps", "current_goal", "in_lock", "completed",
+           "targets", "battery_fraction", "payloads")
 
-@dataclass(frozen=True)
+
 class StatusReport:
-    auv: int
-    vehicle_type: str
-    t: float  # sender's mission clock when sent
-    x: float
-    y: float
-    z: float = 0.0
-    speed_mps: float = 0.0  # sender's average speed
-    current_goal: str | None = None
-    in_lock: bool = False  # sender has completed a leaf of the execution lock it is in
-    completed: tuple[str, ...] = ()
-    targets: tuple[Target, ...] = ()
-    battery_fraction: float = 1.0
-    payloads: tuple[str, ...] = ()
-    # Goal names for which ``completed`` is authoritative; None means every goal.
-    covers: frozenset[str] | None = field(default=None, compare=False)
+    """A value: never modified once made (use ``replace``); equality and hashing ignore
+    ``covers``, which describes the codec rather than the vehicle.
+
+    A plain slotted class rather than a frozen dataclass: every vehicle makes one per
+    beacon, and the simulator makes hundreds of thousands of them in a campaign.
+    """
+
+    __slots__ = _FIELDS + ("covers",)
+
+    def __init__(self, auv: int, vehicle_type: str, t: float, x: float, y: float, z: float = 0.0,
+                 speed_mps: float = 0.0, current_goal: str | None = None, in_lock: bool = False,
+                 completed: tuple[str, ...] = (), targets: tuple[Target, ...] = (),
+                 battery_fraction: float = 1.0, payloads: tuple[str, ...] = (),
+                 covers: frozenset[str] | None = None):
+        self.auv = auv
+        self.vehicle_type = vehicle_type
+        self.t = t  # sender's mission clock when sent
+        self.x = x
+        self.y = y
+        self.z = z
+        self.speed_mps = speed_mps  # sender's average speed
+        self.current_goal = current_goal
+        self.in_lock = in_lock  # sender has completed a leaf of the execution lock it is in
+        self.completed = completed
+        self.targets = targets
+        self.battery_fraction = battery_fraction
+        self.payloads = payloads
+        # Goal names for which ``completed`` is authoritative; None means every goal.
+        self.covers = covers
+
+    def _key(self) -> tuple:
+        return tuple(getattr(self, f) for f in _FIELDS)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, StatusReport):
+            return NotImplemented
+        return self._key() == other._key()
+
+    def __hash__(self) -> int:
+        return hash(self._key())
+
+    def __repr__(self) -> str:
+        inner = ", ".join(f"{f}={getattr(self, f)!r}" for f in _FIELDS + ("covers",))
+        return f"StatusReport({inner})"
+
+    def replace(self, **changes) -> "StatusReport":
+        values = {f: getattr(self, f) for f in _FIELDS + ("covers",)}
+        values.update(changes)
+        return StatusReport(**values)
 
     def covers_goal(self, name: str) -> bool:
         return self.covers is None or name in self.covers

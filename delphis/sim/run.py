@@ -111,6 +111,8 @@ class Simulation:
     def broadcast(self, sender: int, report) -> None:
         now = self.kernel.now()
         self.frames_sent += 1
+        if not self.channel.is_up(now):
+            return  # a fleet-wide blackout: nobody hears anything
         src = self.crafts[sender].vehicle
         if self.codec is not None:
             report = self.codec.relay(sender, report)
@@ -155,23 +157,27 @@ class Simulation:
             self._next_pos = now + self.pos_interval_s
             self._log_blackouts(now)
         check = self.sensor.check
+        detected = self.truth.detected
+        dt = PHYSICS_DT_S
         for craft in self.crafts.values():
-            if not craft.started or craft.stopped_at is not None:
+            if craft.stopped_at is not None or not craft.started:
                 continue
             v = craft.vehicle
-            x0, y0, x1, y1 = v.step(PHYSICS_DT_S)
+            x0, y0, x1, y1 = v.step(dt)
             ctl = craft.controller
             if v.exhausted:
                 self._stop(craft, "battery_exhausted")
                 continue
             if x0 != x1 or y0 != y1:
                 for det in check(craft.spec.id, x0, y0, x1, y1, now):
-                    self.truth.detected(det.x, det.y)
+                    detected(det.x, det.y)
                     ctl.on_detection(det)
-            ctl.on_nav(NavFix(now, x1, y1, v.z, v.heading_deg, v.speed_mps, v.battery_fraction))
+            heading = v.heading_deg
+            battery = v.battery_fraction
+            ctl.on_nav(NavFix(now, x1, y1, v.z, heading, v.speed_mps, battery))
             if log_pos:
-                self.log.emit(now, craft.spec.id, "pos", x=v.x, y=v.y, z=v.z, heading=v.heading_deg,
-                              speed=v.speed_mps, battery=v.battery_fraction)
+                self.log.emit(now, craft.spec.id, "pos", x=x1, y=y1, z=v.z, heading=heading,
+                              speed=v.speed_mps, battery=battery)
             if ctl.accomplished:
                 self._stop(craft, "accomplished")
         if self._running == 0:
