@@ -8,29 +8,16 @@ and a fleet of them starts in a fraction of the time. Errors behave as in
 
 from __future__ import annotations
 
-import argparse
 import sys
 
-from delphis import __version__
+from delphis.cli import build_parser, run
 from delphis.deploy import commands
-from delphis.errors import DelphisError
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m delphis.deploy", description=commands.__doc__.splitlines()[0])
-    parser.add_argument("--version", action="version", version=f"delphis {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    sub.required = True
-    commands.register(sub)
-    args = parser.parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except DelphisError as exc:
-        print(f"delphis: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("delphis: interrupted", file=sys.stderr)
-        return 130
+    parser = build_parser(["delphis.deploy.commands"], prog="python -m delphis.deploy",
+                          description=commands.__doc__.splitlines()[0])
+    return run(parser, argv)
 
 
 if __name__ == "__main__":
