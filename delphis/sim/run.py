@@ -104,6 +104,7 @@ class Simulation:
         self._blackouts_logged = 0
         self._next_pos = 0.0
         self._running = len(self.crafts)
+        self._moving: list[tuple] = []
         self.first_start = min(s.start_delay_s for s in fleet)
 
     # -- the world's side of the ports ------------------------------------------
@@ -143,8 +144,14 @@ class Simulation:
 
     # -- the clock's side -------------------------------------------------------
 
+    def _update_moving(self) -> None:
+        """The crafts the physics step moves: started and not stopped, in fleet order."""
+        self._moving = [(c, c.vehicle, c.controller, c.spec.id) for c in self.crafts.values()
+                        if c.started and c.stopped_at is None]
+
     def _start(self, craft: _Craft) -> None:
         craft.started = True
+        self._update_moving()
         v = craft.vehicle
         craft.controller.on_nav(NavFix(self.kernel.now(), v.x, v.y, v.z, v.heading_deg, v.speed_mps,
                                        v.battery_fraction))
@@ -159,25 +166,22 @@ class Simulation:
         check = self.sensor.check
         detected = self.truth.detected
         dt = PHYSICS_DT_S
-        for craft in self.crafts.values():
-            if craft.stopped_at is not None or not craft.started:
-                continue
-            v = craft.vehicle
+        for craft, v, ctl, auv in self._moving:
+            if craft.stopped_at is not None:
+                continue  # stopped earlier in this step
             x0, y0, x1, y1 = v.step(dt)
-            ctl = craft.controller
             if v.exhausted:
                 self._stop(craft, "battery_exhausted")
                 continue
             if x0 != x1 or y0 != y1:
-                for det in check(craft.spec.id, x0, y0, x1, y1, now):
+                for det in check(auv, x0, y0, x1, y1, now):
                     detected(det.x, det.y)
                     ctl.on_detection(det)
-            heading = v.heading_deg
-            battery = v.battery_fraction
-            ctl.on_nav(NavFix(now, x1, y1, v.z, heading, v.speed_mps, battery))
+            fix = v.nav_fix(now)
+            ctl.on_nav(fix)
             if log_pos:
-                self.log.emit(now, craft.spec.id, "pos", x=x1, y=y1, z=v.z, heading=heading,
-                              speed=v.speed_mps, battery=battery)
+                self.log.emit(now, auv, "pos", x=fix.x, y=fix.y, z=fix.z, heading=fix.heading_deg,
+                              speed=fix.speed_mps, battery=fix.battery_fraction)
             if ctl.accomplished:
                 self._stop(craft, "accomplished")
         if self._running == 0:
@@ -199,6 +203,7 @@ class Simulation:
     def _stop(self, craft: _Craft, reason: str) -> None:
         self._running -= 1
         craft.stopped_at = self.kernel.now()
+        self._update_moving()
         craft.stop_reason = reason
         if reason != "accomplished":
             craft.controller.stop()
