@@ -50,6 +50,7 @@ class Agent:
         self.on_finish = on_finish
         self.fleet = FleetDatabase(config.auv)
         self.payloads = frozenset(config.payloads)
+        self._payload_names = tuple(sorted(self.payloads))
         self.state = FINISHED
         self.goal: str | None = None
         self.committed: tuple[str, ...] = ()
@@ -251,14 +252,13 @@ class Agent:
 
     def status_report(self) -> StatusReport:
         completed, targets = self._history()
-        elapsed = 0.0 if self.started_at is None else self.clock.now() - self.started_at
-        avg = self.odometer / elapsed if elapsed > 0 else self.config.speed_mps
-        return StatusReport(
-            auv=self.auv, vehicle_type=self.config.vehicle_type, t=self.clock.now(),
-            x=self.x, y=self.y, z=self.z, speed_mps=max(avg, 0.0) if elapsed > 30 else self.config.speed_mps,
-            current_goal=self.goal, in_lock=self.in_lock(),
-            completed=completed, targets=targets,
-            battery_fraction=self.battery, payloads=tuple(sorted(self.payloads)))
+        now = self.clock.now()
+        config = self.config
+        elapsed = 0.0 if self.started_at is None else now - self.started_at
+        # Average speed over the mission so far, once there is enough of it to mean something.
+        speed = self.odometer / elapsed if elapsed > 30.0 else config.speed_mps
+        return StatusReport(self.auv, config.vehicle_type, now, self.x, self.y, self.z, speed, self.goal,
+                            self.in_lock(), completed, targets, self.battery, self._payload_names)
 
     def _beacon(self) -> None:
         if not self.running:

@@ -47,6 +47,8 @@ class MissionMonitor:
             agent.abort("completed by another vehicle")
         elif not board.is_ready(goal):
             agent.abort("no longer ready")
+        elif board.top_ready_priority() <= agent.plan.priority_of(goal):
+            return  # nothing ready outranks the current goal, so nothing better can be chosen
         else:
             best = select_goal(board, agent.vehicle_state())
             if best is None or best == goal:

@@ -113,6 +113,7 @@ class Board:
         self._predicted: dict[int | None, set[str]] = {}  # predicted done facts, by vehicle
         self.retractions = 0  # how many times facts were rolled back
         self._available: tuple[int, list[str]] | None = None
+        self._top_priority: tuple[int, int | None] | None = None
         self._build()
 
     # -- construction --------------------------------------------------------
@@ -397,6 +398,15 @@ class Board:
         if facts is None or not self._constrained:
             return list(names)
         return [n for n in names if self.constraints_hold(n, facts)]
+
+    def top_ready_priority(self) -> int | None:
+        """The highest priority among ready leaves (None when none is ready), cached per version."""
+        cached = self._top_priority
+        if cached is None or cached[0] != self.version:
+            priority = self.plan.priority_of
+            top = max((priority(n) for n in self.ready_leaves), default=None)
+            cached = self._top_priority = (self.version, top)
+        return cached[1]
 
     def constraints_hold(self, name: str, facts: WorldFacts) -> bool:
         goal = self.plan[name]

@@ -96,7 +96,8 @@ class AgentProcess:
         plan = pickle.loads(pickle.dumps(self.setup.mission.plan, protocol=pickle.HIGHEST_PROTOCOL))
         ctx = ControllerContext(spec=self.spec, fleet=self.setup.fleet, plan=plan, clock=self.node.clock,
                                 vehicle=self.vehicle, acoustic=self.acoustic, log=self.node.log,
-                                on_finish=self._on_finish, journal=self.journal)
+                                on_finish=self._on_finish, journal=self.journal,
+                                merge_radius_m=self.setup.scenario.sensor.merge_radius)
         self.controller = self.setup.system.controller(ctx)
         self._emit("ready", pid=self.node.log.pid, role="agent", codec=self.codec.name)
         if self.journal is not None and len(self.journal):
