@@ -63,7 +63,6 @@ class Agent:
         self._last_fix: NavFix | None = None
         self._target: tuple[float, float, float] | None = None  # (x, y, tolerance) being driven to
         self._hold_timer = None
-        self._holding_since: float | None = None
         self._target_seq = 0
         self._idle_key = None
         self._tick_origin = 0.0
@@ -87,8 +86,9 @@ class Agent:
         """Start broadcasting and deciding (5.5.1: the beacon starts before execution)."""
         self.running = True
         self.started_at = self.clock.now()
-        # The beacon starts first (deferred by zero seconds so that vehicles starting together
-        # all exist before it goes out); the first decision waits one listening period (5.5.1).
+        # The beacon starts first, in this vehicle's slot of the cycle (deferred even when the
+        # slot is at 0 s, so that vehicles starting together all exist before it goes out);
+        # the first decision waits one listening period and is made in the slot (5.5.1).
         listen = self.config.listen_s
         if listen is None:
             listen = self.config.broadcast_interval_s
@@ -356,7 +356,6 @@ class Agent:
             self._idle_key = key
             if self.state != HOLDING:
                 self.state = HOLDING
-                self._holding_since = self.clock.now()
                 self.vehicle.hold()
                 self._emit("hold")
             return

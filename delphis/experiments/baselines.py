@@ -272,7 +272,6 @@ class StoplightController(AgentController):
                        peer=step.peer)
         if self.state != HOLDING:
             self.state = HOLDING
-            self._holding_since = self.clock.now()
             self.vehicle.hold()
             self._emit("hold")
 
