@@ -29,17 +29,11 @@ class PeerRecord:
     pred_y: float = 0.0
     pred_goal: str | None = None
     pred_committed: tuple[str, ...] = ()
-    # (goal, t0, x0, y0, goal location, travel s, dwell s) of the predicted step in progress
+    # The predicted step in progress: (goal, t0, x0, y0, goal location, travel s, dwell s, done at)
     pred_leg: tuple | None = None
     pred_version: int = -1  # board version when the estimate was last advanced
     pred_until: float = 0.0  # nothing to do for this peer before then, if the board is unchanged
     merged_key: tuple | None = None  # the history last merged from this peer's reports
-
-    def position(self) -> tuple[float, float]:
-        if self.predicting:
-            return (self.pred_x, self.pred_y)
-        r = self.last_report
-        return (r.x, r.y) if r is not None else (0.0, 0.0)
 
 
 @dataclass

@@ -420,12 +420,6 @@ class Board:
                        if include_predicted or s.provenance is not Provenance.PREDICTED),
                       key=self.plan.goal_id)
 
-    def lock_progress(self, lock: str, auv: int) -> int:
-        """How many leaves under ``lock`` this board believes ``auv`` itself completed."""
-        return sum(1 for g in self.plan[lock].walk()
-                   if g.is_leaf and (s := self.done.get(g.name)) is not None and s.auv == auv
-                   and s.provenance is not Provenance.PREDICTED)
-
     def snapshot(self) -> dict[str, str]:
         """Every goal's state, for tests and the viewer."""
         return {n: self.state(n) for n in self.plan.names()}

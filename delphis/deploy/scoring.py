@@ -45,8 +45,7 @@ class Scorer:
     def __init__(self, setup: FleetSetup, on_achieve: Callable[[float, int, str], None] | None = None):
         self.setup = setup
         m = setup.mission
-        self.truth = GroundTruth([g.name for g in m.plan.leaves() if not g.invalidated], list(m.targets),
-                                 m.target_match_radius_m)
+        self.truth = GroundTruth.for_mission(m)
         self.vehicles = {s.id: VehicleRecord(s.id, s.name) for s in setup.fleet}
         self.first_start = min(s.start_delay_s for s in setup.fleet)
         self.on_achieve = on_achieve

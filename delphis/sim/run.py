@@ -97,8 +97,7 @@ class Simulation:
                                     merge_radius_m=scenario.sensor.merge_radius)
             craft.controller = self.system.controller(ctx)
             self.crafts[spec.id] = craft
-        self.truth = GroundTruth([g.name for g in self.mission.plan.leaves() if not g.invalidated],
-                                 list(self.mission.targets), self.mission.target_match_radius_m)
+        self.truth = GroundTruth.for_mission(self.mission)
         self.frames_sent = 0
         self.frames_delivered = 0
         self._blackouts_logged = 0

@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from delphis.sim.world import World
+
 ARRIVAL_SLACK_M = 0.5
 
 
@@ -21,13 +23,18 @@ class GroundTruth:
     achieved: dict[tuple, list[tuple[int, float]]] = field(default_factory=dict)
     found: set[int] = field(default_factory=set)
 
+    @classmethod
+    def for_mission(cls, mission) -> "GroundTruth":
+        """Ground truth for a :class:`delphis.sim.mission.Mission`: its plan's leaves, its targets."""
+        return cls([g.name for g in mission.plan.leaves() if not g.invalidated], list(mission.targets),
+                   mission.target_match_radius_m)
+
+    def __post_init__(self) -> None:
+        self._world = World(self.world_targets)
+
     def target_index(self, x: float, y: float) -> int | None:
-        best, best_d = None, self.target_match_radius_m
-        for i, t in enumerate(self.world_targets):
-            d = math.hypot(t[0] - x, t[1] - y)
-            if d <= best_d:
-                best, best_d = i, d
-        return best
+        """The real target a reported or investigated position stands for, if any."""
+        return self._world.truth_index(x, y, self.target_match_radius_m)
 
     def detected(self, x: float, y: float) -> None:
         idx = self.target_index(x, y)
