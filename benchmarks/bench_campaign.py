@@ -26,6 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from delphis.experiments.campaign import DEFAULT_SYSTEMS, CampaignSpec, parse_auvs, parse_comms, parse_names, \
     read_csv, run_campaign  # noqa: E402
+from delphis import build_info  # noqa: E402
 from delphis.experiments.report import write_report  # noqa: E402
 
 
@@ -59,6 +60,7 @@ def main(argv=None) -> int:
         out = args.out
     print(f"# bench_campaign: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
           f"Python {platform.python_version()}, load average {os.getloadavg()[0]:.1f}", flush=True)
+    print(f"# build: {build_info.summary()}", flush=True)
     try:
         t0 = time.perf_counter()
         res = run_campaign(spec, out, workers=args.workers, dask=args.dask, progress=True, report=False)

@@ -13,6 +13,7 @@ import platform
 import random
 import time
 
+from delphis import build_info
 from delphis.comms.channels import BlackoutChannel
 from delphis.sim.kernel import EventKernel
 from delphis.sim.vehicle import SimVehicle, VehicleParams
@@ -116,6 +117,7 @@ def bench_blackout(n_queries=300_000):
 
 def main():
     print(f"python {platform.python_version()} on {platform.machine()} ({platform.processor() or 'cpu'})")
+    print(f"build: {build_info.summary()}")
     print(f"kernel, periodic timers       {bench_kernel_periodic():>12,.0f} events/s")
     print(f"kernel, with cancellations    {bench_kernel_with_cancellation():>12,.0f} events/s")
     print(f"vehicle step                  {bench_vehicle():>12,.0f} steps/s")

@@ -31,6 +31,9 @@ from collections import defaultdict
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+# The meters below wrap module functions, which compiled modules call directly rather than
+# through the module: this instrument measures the pure-Python sources (see delphis.build_info).
+os.environ["DELPHIS_PURE_PYTHON"] = "1"
 
 import delphis.agent.agent as agent_mod  # noqa: E402
 import delphis.agent.monitor as monitor_mod  # noqa: E402
@@ -38,6 +41,7 @@ import delphis.agent.prediction as prediction_mod  # noqa: E402
 from delphis.agent.selection import select_goal as real_select_goal  # noqa: E402
 from delphis.experiments.campaign import CampaignSpec, _run, parse_auvs, parse_comms, scenario_for  # noqa: E402
 from delphis.experiments.metrics import efficiency  # noqa: E402
+from delphis import build_info  # noqa: E402
 from delphis.sim.run import simulate  # noqa: E402
 
 
@@ -117,6 +121,7 @@ def main(argv=None) -> int:
     print(f"# bench_scale: MCM with {args.legs} legs, DELPHIS, sizes {list(sizes)}, comms {list(rates)}")
     print(f"# machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
           f"Python {platform.python_version()}, load average {os.getloadavg()[0]:.1f}")
+    print(f"# build: {build_info.summary()}")
     print(f"{'AUVs':>4} {'comms':>5} {'done':>4} {'wall s':>8} {'mission':>8} {'deliveries':>10} "
           f"{'sel/AUV':>8} {'us/sel':>7} {'own':>6} {'monitor':>7} {'predict':>7} {'on_report':>9} "
           f"{'same hist':>9} {'redund':>6} {'missed':>6} {'T1/nTn':>6} {'eff %':>6}")

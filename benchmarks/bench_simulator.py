@@ -10,6 +10,7 @@ import platform
 import statistics
 import time
 
+from delphis import build_info
 from delphis.sim.run import simulate
 from delphis.sim.scenario import scenario_from_options
 
@@ -33,6 +34,7 @@ def main() -> None:
         events.append(s["events"])
     wall = statistics.median(walls)
     print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}")
+    print(f"build: {build_info.summary()}")
     print(f"mission: {args.vignette}, {args.auvs} AUVs, {args.comms:.0%} comms (blackout model), {args.runs} seeds")
     cpu = statistics.median(cpus)
     print(f"median wall time per mission: {wall * 1000:.1f} ms (min {min(walls) * 1000:.1f} ms); "

@@ -9,3 +9,9 @@ real-time processes over LCM in :mod:`delphis.deploy` and the web viewer in
 """
 
 __version__ = "0.1.0"
+
+from delphis._compiled import prefer_sources as _prefer_sources
+from delphis._compiled import pure_python_requested as _pure_python_requested
+
+if _pure_python_requested():
+    _prefer_sources()  # run the sources of the compiled speed-up modules (see delphis.build_info)

@@ -12,7 +12,7 @@ import argparse
 import importlib
 import sys
 
-from delphis import __version__
+from delphis import __version__, build_info
 from delphis.errors import DelphisError
 
 COMMAND_MODULES = [
@@ -50,6 +50,11 @@ def run(parser: argparse.ArgumentParser, argv: list[str] | None = None) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    stale = build_info.mismatched()
+    if stale:
+        print(f"delphis: warning: compiled modules do not match their edited sources ({', '.join(stale)}); "
+              "the old compiled code runs. Rebuild with ./scripts/setup-venv.sh, or set "
+              "DELPHIS_PURE_PYTHON=1 to run the sources.", file=sys.stderr)
     return run(build_parser(), argv)
 
 

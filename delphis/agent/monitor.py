@@ -29,7 +29,7 @@ def conflict_rank(started: bool, x: float, y: float, goal_location, auv: int) ->
 class MissionMonitor:
     def __init__(self, agent: "Agent"):
         self.agent = agent
-        self._checked = None
+        self._checked: tuple[int, str] | None = None
 
     def check_better_goal(self) -> None:
         agent = self.agent
@@ -47,7 +47,7 @@ class MissionMonitor:
             agent.abort("completed by another vehicle")
         elif not board.is_ready(goal):
             agent.abort("no longer ready")
-        elif board.top_ready_priority() <= agent.plan.priority_of(goal):
+        elif (top := board.top_ready_priority()) is None or top <= agent.plan.priority_of(goal):
             return  # nothing ready outranks the current goal, so nothing better can be chosen
         else:
             best = select_goal(board, agent.vehicle_state())

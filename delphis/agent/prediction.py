@@ -60,8 +60,8 @@ class AuvMonitor:
                 rec.pred_t = rec.last_heard
                 rec.pred_x, rec.pred_y = report.x, report.y
                 rec.pred_goal = agent.board.current.get(auv)
-                lock_of_goal = ()
-                if report.in_lock and rec.pred_goal in agent.plan:
+                lock_of_goal: tuple[str, ...] = ()
+                if report.in_lock and rec.pred_goal is not None and rec.pred_goal in agent.plan:
                     lock_of_goal = agent.plan.completion_locks(rec.pred_goal)
                 rec.pred_committed = tuple(lock_of_goal)
             elif rec.pred_version == agent.board.version and now < rec.pred_until:

@@ -20,11 +20,12 @@ whole tree, so the ready set of a 10,000-goal plan updates in microseconds.
 from __future__ import annotations
 
 import enum
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from delphis.errors import DelphisError
 from delphis.plan.model import (
-    Goal, Plan, Target, WorldFacts, distance_xy, evaluate, expr_messages, expr_refs, THIS,
+    Expr, Goal, Plan, Target, WorldFacts, distance_xy, evaluate, expr_messages, expr_refs, THIS,
 )
 
 
@@ -44,7 +45,7 @@ class Provenance(enum.IntEnum):
         return self.name.lower()
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Status:
     """A completion fact: how it is known, about/from which vehicle, and when.
 
@@ -59,6 +60,16 @@ class Status:
 
     def _key(self) -> tuple:
         return (self.provenance, self.t, -1 if self.auv is None else self.auv)
+
+    # Equality and hashing written out, not generated: a compiled class that defines the
+    # ordering methods would otherwise compare by identity (mypyc).
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Status):
+            return NotImplemented
+        return (self.provenance, self.t, self.auv) == (other.provenance, other.t, other.auv)
+
+    def __hash__(self) -> int:
+        return hash((self.provenance, self.t, self.auv))
 
     def __lt__(self, other: "Status") -> bool:
         return self._key() < other._key()
@@ -101,14 +112,14 @@ class Board:
         self._depmet: dict[str, bool] = {}
         self._open: dict[str, bool] = {}
         self._cond_rev: dict[str, set[str]] = {}
-        self._conditions: dict[str, object] = {}  # each goal's effective condition
+        self._conditions: dict[str, Expr] = {}  # each goal's effective condition
         self._dep_rev: dict[str, set[str]] = {}
         self._msg_rev: dict[str, set[str]] = {}
         self._dep_msg_rev: dict[str, set[str]] = {}
         self.ready_leaves: set[str] = set()
         # Bumped on every change a decision could depend on, so callers can skip re-deciding.
         self.version = 0
-        self.on_change = None  # called after every such change (the agent uses it to wake up)
+        self.on_change: Callable[[], None] | None = None  # called after every such change (the agent uses it to wake up)
         self._constrained = False
         self._predicted: dict[int | None, set[str]] = {}  # predicted done facts, by vehicle
         self.retractions = 0  # how many times facts were rolled back
@@ -325,6 +336,7 @@ class Board:
         self.targets[goal.name] = target
         self._index_goal(goal)
         parent = self.plan.parent(goal.name)
+        assert parent is not None  # a target always goes into a container of the plan
         # The parent's default condition now includes the new goal.
         self._cond_rev.setdefault(goal.name, set()).add(parent.name)
         self._conditions[parent.name] = parent.effective_condition()

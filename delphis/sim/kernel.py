@@ -40,7 +40,7 @@ class Handle:
     __slots__ = ("_cb", "_kernel", "time")
 
     def __init__(self, callback: Callable[[], None], kernel: "EventKernel", at_s: float):
-        self._cb = callback
+        self._cb: Callable[[], None] | None = callback
         self._kernel = kernel
         self.time = at_s
 
@@ -278,7 +278,7 @@ class RealtimeKernel(EventKernel):
             got = self._next(limit, forever=True)
             if got.__class__ is not tuple:
                 if got is _LIMIT:
-                    self._now = until
+                    self._now = limit  # only a finite limit (an ``until``) is ever reached
                 return count
             self._now, cb = got
             cb()

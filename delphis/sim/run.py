@@ -22,6 +22,8 @@ import math
 import random
 import time
 from dataclasses import dataclass, field
+from functools import partial
+from typing import Any
 
 from delphis.agent.events import NULL_LOG, EventLog
 from delphis.agent.ports import NavFix
@@ -54,9 +56,9 @@ class _Acoustic:
 
 @dataclass
 class _Craft:
-    spec: object
+    spec: Any  # a scenario VehicleSpec, or whatever a system's fleet() made of it
     vehicle: SimVehicle
-    controller: object = None
+    controller: Any = None  # the system's controller: an Agent, a stoplight script, ...
     started: bool = False
     stopped_at: float | None = None
     stop_reason: str | None = None
@@ -89,7 +91,8 @@ class Simulation:
         for spec in fleet:
             params = VehicleParams(speed_mps=spec.speed_mps, max_turn_rate_dps=spec.turn_rate_dps,
                                    max_accel_mps2=spec.accel_mps2, endurance_s=spec.endurance_s)
-            vehicle = SimVehicle(*spec.start, params=params)
+            x, y, z = spec.start
+            vehicle = SimVehicle(x, y, z, params=params)
             craft = _Craft(spec, vehicle)
             ctx = ControllerContext(spec=spec, fleet=fleet, plan=pickle.loads(blob),
                                     clock=self.kernel, vehicle=vehicle, acoustic=_Acoustic(self, spec.id),
@@ -126,7 +129,7 @@ class Simulation:
                 continue
             dist = math.hypot(craft.vehicle.x - src.x, craft.vehicle.y - src.y)
             self.frames_delivered += 1
-            self.kernel.call_later(dist / SOUND_SPEED_MPS, lambda c=craft.controller, r=report: c.on_report(r),
+            self.kernel.call_later(dist / SOUND_SPEED_MPS, partial(craft.controller.on_report, report),
                                    priority=PRIO_DELIVERY)
 
     def _on_finish(self, auv: int, goal: str, t: float) -> None:
@@ -219,7 +222,7 @@ class Simulation:
         if self.log.enabled:
             self.log.emit(0.0, None, "run", **self.mission.header(self.scenario, self.crafts))
         for craft in self.crafts.values():
-            self.kernel.schedule(craft.spec.start_delay_s, lambda c=craft: self._start(c))
+            self.kernel.schedule(craft.spec.start_delay_s, partial(self._start, craft))
         self.kernel.schedule(self.first_start, self._physics, priority=PRIO_PHYSICS)
         limit = self.scenario.time_limit_s
         self.events_processed = self.kernel.run(until=limit, stop=self._done)
@@ -237,7 +240,9 @@ class Simulation:
         return summary
 
     def summary(self, wall_s: float) -> dict:
-        stops = [c.stopped_at for c in self.crafts.values()]
+        """The run's figures; every craft has stopped (``run`` stops the rest at the time limit)."""
+        stopped = {auv: c.stopped_at or 0.0 for auv, c in self.crafts.items()}
+        stops = list(stopped.values())
         exhausted = sum(1 for c in self.crafts.values() if c.stop_reason == "battery_exhausted")
         completed = all(c.stop_reason == "accomplished" for c in self.crafts.values())
         s = self.scenario
@@ -258,7 +263,7 @@ class Simulation:
             "wall_s": round(wall_s, 4),
             "vehicles": [
                 {"id": c.spec.id, "name": c.spec.name, "distance_m": round(c.vehicle.distance_m, 2),
-                 "stop": c.stop_reason, "stopped_at_s": round(c.stopped_at, 3), "goals": list(c.goals)}
+                 "stop": c.stop_reason, "stopped_at_s": round(stopped[c.spec.id], 3), "goals": list(c.goals)}
                 for c in sorted(self.crafts.values(), key=lambda c: c.spec.id)
             ],
         }

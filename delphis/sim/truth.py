@@ -47,6 +47,7 @@ class GroundTruth:
         if goal_xyz is not None:
             if math.hypot(true_xy[0] - goal_xyz[0], true_xy[1] - goal_xyz[1]) > tolerance_m + ARRIVAL_SLACK_M:
                 return False
+        identity: tuple[str, int | str]
         if is_target:
             idx = None if goal_xyz is None else self.target_index(goal_xyz[0], goal_xyz[1])
             if idx is None:

@@ -20,6 +20,8 @@ from dataclasses import dataclass
 from delphis.agent.ports import NavFix
 
 _TWO_PI = 2.0 * math.pi
+_DEG = 180.0 / math.pi
+_new_tuple = tuple.__new__
 _CREEP_MPS = 0.02
 
 IDLE, GOTO, HOLD, STOPPED = "idle", "goto", "hold", "stopped"
@@ -103,8 +105,10 @@ class SimVehicle:
         return math.hypot(self.goal_x - self.x, self.goal_y - self.y) <= self.tolerance_m
 
     def nav_fix(self, t: float) -> NavFix:
-        return NavFix(t=t, x=self.x, y=self.y, z=self.z, heading_deg=math.degrees(self._h),
-                      speed_mps=self.speed_mps, battery_fraction=self.battery_fraction)
+        battery = 1.0 - self.elapsed_s / self._endurance
+        # tuple.__new__ skips the named tuple's keyword-argument constructor (once per vehicle-step).
+        return _new_tuple(NavFix, (t, self.x, self.y, self.z, self._h * _DEG, self.speed_mps,
+                                   battery if battery > 0.0 else 0.0))
 
     # -- VehiclePort ---------------------------------------------------------
 

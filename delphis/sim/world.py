@@ -139,6 +139,7 @@ class DetectionSensor:
             seen.add(i)
             tx, ty, tz = targets[i]
             if sigma > 0.0:
+                assert self.rng is not None  # the constructor insists on one for a noisy sensor
                 gauss = self.rng.gauss
                 tx += gauss(0.0, sigma)
                 ty += gauss(0.0, sigma)
