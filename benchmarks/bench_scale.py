@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/bench_scale.py                 # 1..50 AUVs, 100 legs, 100 % and 50 % comms
     .venv/bin/python benchmarks/bench_scale.py --sizes 1,5,10 --comms 1.0
+    .venv/bin/python benchmarks/bench_scale.py --plain --sizes 10,50 --comms 1.0   # installed build, no meters
 
 Every mission is one campaign run (same keys and seeds as ``delphis campaign
 --vignettes mcm --systems delphis --legs 100 ...``), run in this process so
@@ -32,8 +33,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 # The meters below wrap module functions, which compiled modules call directly rather than
-# through the module: this instrument measures the pure-Python sources (see delphis.build_info).
-os.environ["DELPHIS_PURE_PYTHON"] = "1"
+# through the module: with meters this instrument measures the pure-Python sources (see
+# delphis.build_info). ``--plain`` times whole missions on the installed build, without meters.
+PLAIN = "--plain" in sys.argv[1:]
+if not PLAIN:
+    os.environ["DELPHIS_PURE_PYTHON"] = "1"
 
 import delphis.agent.agent as agent_mod  # noqa: E402
 import delphis.agent.monitor as monitor_mod  # noqa: E402
@@ -107,16 +111,37 @@ def mission(spec: CampaignSpec, n: int, comms: float) -> dict:
             "unchanged": METER.unchanged / METER.reports if METER.reports else 0.0}
 
 
+def plain(spec: CampaignSpec, sizes, rates) -> int:
+    print(f"# bench_scale --plain: MCM with {spec.legs} legs, DELPHIS, sizes {list(sizes)}, comms {list(rates)}")
+    print(f"# build: {build_info.summary()}")
+    print(f"{'AUVs':>4} {'comms':>5} {'done':>4} {'wall s':>8} {'mission':>8} {'deliveries':>10} "
+          f"{'redund':>6} {'missed':>6}")
+    for n in sizes:
+        for c in rates:
+            run = _run("mcm", "delphis", n, c, 1, spec.tag())
+            t0 = time.perf_counter()
+            s = simulate(scenario_for(run, spec))
+            wall = time.perf_counter() - t0
+            print(f"{n:>4} {c:>5.2f} {'yes' if s['completed'] else 'NO':>4} {wall:>8.1f} "
+                  f"{s['mission_time_s']:>8.0f} {s['frames_delivered']:>10} {s['goals_redundant']:>6} "
+                  f"{s['goals_missed']:>6}", flush=True)
+    return 0
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--sizes", default="1,5,10,25,50")
     p.add_argument("--comms", default="1.0,0.5", help="the first is the baseline rate (should be 1.0)")
     p.add_argument("--legs", type=int, default=100)
     p.add_argument("--limit", type=float, default=40000.0, help="time limit and endurance, simulated s")
+    p.add_argument("--plain", action="store_true",
+                   help="time whole missions on the installed (compiled) build, without the meters")
     args = p.parse_args(argv)
     sizes, rates = parse_auvs(args.sizes), parse_comms(args.comms)
     spec = CampaignSpec(vignettes=("mcm",), systems=("delphis",), auvs=sizes, comms=rates, trials=1,
                         legs=args.legs, time_limit_s=args.limit, endurance_s=args.limit)
+    if args.plain:
+        return plain(spec, sizes, rates)
     install()
     print(f"# bench_scale: MCM with {args.legs} legs, DELPHIS, sizes {list(sizes)}, comms {list(rates)}")
     print(f"# machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "

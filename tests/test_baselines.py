@@ -2,6 +2,9 @@
 
 import io
 import json
+import os
+import subprocess
+import sys
 from contextlib import redirect_stdout
 from dataclasses import replace
 
@@ -133,16 +136,36 @@ def test_each_stoplight_is_released_by_a_report_from_the_investigator():
     assert waited >= 2
 
 
-def test_stoplight_has_no_prediction_no_monitor_and_never_calls_delphis_selection(monkeypatch):
-    import delphis.agent.agent as agent_module
+NO_SELECTION = """
+import json
+import delphis.agent.agent, delphis.agent.monitor, delphis.agent.prediction
+from delphis.agent.events import EventLog
+from delphis.sim.run import simulate
+from delphis.sim.scenario import scenario_from_options
 
-    def forbidden(*args, **kwargs):
-        raise AssertionError("the stoplight must not use DELPHIS's select_goal")
+def forbidden(*args, **kwargs):
+    raise AssertionError("the stoplight must not use DELPHIS's select_goal")
 
-    monkeypatch.setattr(agent_module, "select_goal", forbidden)
-    summary, log = run(vignette="pipeline", auvs=4, comms=0.3, seed=2)
-    assert summary["completed"]
-    assert log.of("predict") == [] and log.of("conflict") == [] and log.of("abort") == []
+for module in (delphis.agent.agent, delphis.agent.monitor, delphis.agent.prediction):
+    module.select_goal = forbidden
+log = EventLog(keep=True)
+summary = simulate(scenario_from_options(vignette="pipeline", auvs=4, comms=0.3, system="stoplight", seed=2), log=log)
+print(json.dumps({"module": delphis.agent.agent.__file__, "completed": summary["completed"],
+                  "kinds": sorted({e["event"] for e in log.events})}))
+"""
+
+
+def test_stoplight_has_no_prediction_no_monitor_and_never_calls_delphis_selection():
+    # Replacing a module's function is seen only by the sources (compiled code calls it
+    # directly), so this runs the sources in a child process.
+    env = {**os.environ, "DELPHIS_PURE_PYTHON": "1"}
+    done = subprocess.run([sys.executable, "-c", NO_SELECTION], env=env, capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    got = json.loads(done.stdout)
+    assert got["module"].endswith("agent.py")
+    assert got["completed"]
+    assert "execute" in got["kinds"] and not {"predict", "conflict", "abort"} & set(got["kinds"])
 
 
 def test_stoplight_is_selectable_from_the_command_line_and_scenarios():

@@ -17,10 +17,12 @@ from __future__ import annotations
 import math
 from typing import Callable
 
+from mypy_extensions import mypyc_attr
+
 from delphis.agent.config import AgentConfig
 from delphis.agent.events import NULL_LOG, EventLog
 from delphis.agent.fleet import FleetDatabase
-from delphis.agent.ports import AcousticPort, Clock, Detection, NavFix, VehiclePort
+from delphis.agent.ports import AcousticPort, Clock, Detection, NavFix, Timer, VehiclePort
 from delphis.agent.prediction import AuvMonitor
 from delphis.agent.monitor import MissionMonitor
 from delphis.agent.selection import VehicleState, select_goal
@@ -34,6 +36,9 @@ IN_PROGRESS, FINISHED, BREAK, HOLDING, ACCOMPLISHED = (
     "IN_PROGRESS", "FINISHED", "BREAK", "HOLDING", "ACCOMPLISHED")
 
 
+# Compiled with mypyc when the package is built (delphis/_compiled.py); controllers such as
+# the stoplight baseline and plug-in systems subclass it in ordinary Python.
+@mypyc_attr(allow_interpreted_subclasses=True)
 class Agent:
     def __init__(self, config: AgentConfig, plan: Plan, clock: Clock, vehicle: VehiclePort,
                  acoustic: AcousticPort, log: EventLog = NULL_LOG, journal=None,
@@ -62,17 +67,17 @@ class Agent:
         self.odometer = 0.0
         self._last_fix: NavFix | None = None
         self._target: tuple[float, float, float] | None = None  # (x, y, tolerance) being driven to
-        self._hold_timer = None
+        self._hold_timer: Timer | None = None
         self._target_seq = 0
-        self._idle_key = None
+        self._idle_key: tuple[int, tuple[str, ...]] | None = None
         self._tick_origin = 0.0
         self._tick_k = 0
         self._ticked_k = -1
-        self._history_cache = None
+        self._history_cache: tuple[int, tuple[str, ...], tuple[Target, ...]] | None = None
         self._decide_from = 0.0
         self._in_lock_cache: tuple = (None, False)
-        self._beacon_timer = None
-        self._tick_timer = None
+        self._beacon_timer: Timer | None = None
+        self._tick_timer: Timer | None = None
         self.running = False
         self.auv_monitor = AuvMonitor(self)
         self.board.on_change = self._board_changed
@@ -242,13 +247,14 @@ class Agent:
 
     def _history(self) -> tuple[tuple[str, ...], tuple[Target, ...]]:
         """Completed goals and known targets for the beacon, rebuilt only when the board changed."""
-        if self._history_cache is None or self._history_cache[0] != self.board.version:
+        cache = self._history_cache
+        if cache is None or cache[0] != self.board.version:
             targets = []
             for (auv, seq), name in sorted(self.board.target_alias.items()):
                 t = self.board.targets[name]
                 targets.append(Target(auv, seq, t.x, t.y, t.z))
-            self._history_cache = (self.board.version, tuple(self.board.completed()), tuple(targets))
-        return self._history_cache[1], self._history_cache[2]
+            cache = self._history_cache = (self.board.version, tuple(self.board.completed()), tuple(targets))
+        return cache[1], cache[2]
 
     def status_report(self) -> StatusReport:
         completed, targets = self._history()
@@ -370,23 +376,26 @@ class Agent:
         for op in ops:
             if isinstance(op, PayloadSwitch):
                 self.vehicle.payload(op.name, op.on)
-        op = ops[0] if ops else None
-        if op is None or isinstance(op, PayloadSwitch):
+        first = ops[0] if ops else None
+        if first is None or isinstance(first, PayloadSwitch):
             self._finish()
             return
-        loc = op.position
+        loc = first.position
         if loc is None:  # hold where we are
             self.vehicle.hold()
-            self._start_hold(op)
+            self._start_hold(first)
             return
-        speed = getattr(op, "speed_mps", None) or self.config.speed_mps
-        self.vehicle.goto(loc[0], loc[1], loc[2], speed, op.tolerance_m)
-        self._target = (loc[0], loc[1], op.tolerance_m)
+        speed = getattr(first, "speed_mps", None) or self.config.speed_mps
+        self.vehicle.goto(loc[0], loc[1], loc[2], speed, first.tolerance_m)
+        self._target = (loc[0], loc[1], first.tolerance_m)
         self._check_arrival()
 
     def _check_arrival(self) -> None:
+        assert self.goal is not None  # called only while a goal is being driven to
         op = self.plan[self.goal].operation
-        loc = op.position if op is not None else None
+        if op is None or isinstance(op, PayloadSwitch):
+            return
+        loc = op.position
         if loc is None:
             return
         if math.hypot(self.x - loc[0], self.y - loc[1]) <= op.tolerance_m:
@@ -409,6 +418,7 @@ class Agent:
 
     def _finish(self) -> None:
         goal = self.goal
+        assert goal is not None  # finishing is what happens to the current goal
         now = self.clock.now()
         self._emit("finish", goal=goal)
         was = self.board.done.get(goal)
