@@ -2,7 +2,7 @@
 
 The modules listed in ``delphis/_compiled.py`` (``COMPILED``) are
 ordinary, fully typed Python; mypyc turns them into C extensions that run the
-same code about twice as fast. Everything else about the package is in
+same code about 1.5 times as fast. Everything else about the package is in
 pyproject.toml.
 
 The compiled build is optional, like the C speed-ups of many Python packages:
@@ -11,8 +11,8 @@ The compiled build is optional, like the C speed-ups of many Python packages:
 - when there is no working C compiler the build says so and installs the
   pure-Python package instead of failing.
 
-Either way the behaviour is identical (the test suite runs against both); only
-the speed differs. ``python -m delphis.build_info`` says which one is installed.
+Either way the behaviour is identical (tests/test_compiled_build.py runs missions
+under both and compares them); only the speed differs. ``python -m delphis.build_info`` says which one is installed.
 """
 
 from __future__ import annotations
@@ -39,7 +39,13 @@ def compiled_modules() -> list[str]:
 
 
 class OptionalBuildExt(build_ext):
-    """Build the extensions, but fall back to pure Python when they cannot be compiled."""
+    """Build the extensions, or none of them: on any failure, install pure Python.
+
+    All or nothing, because mypyc's per-module files load one shared library: a module
+    compiled without it would fail to import, where its source would have run.
+    """
+
+    failed = False
 
     def run(self) -> None:
         try:
@@ -48,14 +54,25 @@ class OptionalBuildExt(build_ext):
             self._fallback(exc)
 
     def build_extension(self, ext) -> None:
+        if self.failed:
+            return
         try:
             super().build_extension(ext)
         except Exception as exc:  # noqa: BLE001
             self._fallback(exc)
 
+    def copy_extensions_to_source(self) -> None:
+        if not self.failed:
+            super().copy_extensions_to_source()
+
     def _fallback(self, exc: Exception) -> None:
-        sys.stderr.write(f"delphis: could not compile the simulator speed-ups ({exc}); "
-                         "installing pure Python (identical behaviour, about half the speed)\n")
+        if not self.failed:
+            sys.stderr.write(f"delphis: could not compile the simulator speed-ups ({exc}); installing "
+                             "pure Python (identical behaviour, about two thirds of the speed)\n")
+        self.failed = True
+        for ext in self.extensions:
+            for path in (Path(self.get_ext_fullpath(ext.name)), HERE / self.get_ext_filename(ext.name)):
+                path.unlink(missing_ok=True)
 
 
 def remove_stale_extensions() -> None:

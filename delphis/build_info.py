@@ -2,9 +2,10 @@
 
 ``python -m delphis.build_info`` prints one line per module. The benchmark
 scripts print the same summary so that every recorded figure says which build
-produced it. A compiled module older than its source is *stale*: Python would
-import the old compiled code, not the edited source, so the test suite refuses
-to run until ``./scripts/setup-venv.sh`` has rebuilt it.
+produced it. In a source tree (the editable install ``scripts/setup-venv.sh``
+makes) a compiled module older than its source is *stale*: Python would import
+the old compiled code, not the edited source, so the test suite refuses to run
+until ``./scripts/setup-venv.sh`` has rebuilt it.
 
 ``DELPHIS_PURE_PYTHON=1`` in the environment makes Python import the sources of
 the compiled modules instead (for a debugger, which cannot step into compiled
@@ -37,10 +38,16 @@ def module_build(name: str) -> ModuleBuild:
     origin = Path(spec.origin)
     compiled = any(origin.name.endswith(sfx) for sfx in importlib.machinery.EXTENSION_SUFFIXES)
     stale = False
-    if compiled:
+    if compiled and not _installed(origin):
+        # A build in a source tree (an editable install): its sources are there to be edited.
         source = origin.with_name(name.rsplit(".", 1)[-1] + ".py")
         stale = source.exists() and source.stat().st_mtime > origin.stat().st_mtime
     return ModuleBuild(name, compiled, str(origin), stale)
+
+
+def _installed(path: Path) -> bool:
+    """True inside an installed package (a wheel), whose files' times say nothing about edits."""
+    return not {"site-packages", "dist-packages"}.isdisjoint(path.parts)
 
 
 def builds() -> list[ModuleBuild]:
@@ -69,7 +76,7 @@ def mismatched() -> list[str]:
 
 
 def summary() -> str:
-    """One line: 'compiled (mypyc): 3 of 3 modules' or 'pure Python'."""
+    """One line, e.g. 'compiled (mypyc): 11 of 11 speed-up modules' or 'pure Python (...)'."""
     got = builds()
     n = sum(b.compiled for b in got)
     if n == 0:

@@ -58,22 +58,37 @@ def test_a_build_is_all_or_nothing():
     assert len({b.compiled for b in got}) == 1, build_info.summary()
 
 
-def test_a_compiled_module_older_than_its_source_is_reported_stale(tmp_path, monkeypatch):
+def _fake_compiled_module(root: Path, package: str, source_age_s: float, compiled_age_s: float) -> None:
     import importlib.machinery
-    pkg = tmp_path / "fakepkg"
-    pkg.mkdir()
+    pkg = root / package
+    pkg.mkdir(parents=True)
     (pkg / "__init__.py").write_text("")
     source = pkg / "hot.py"
     source.write_text("X = 1\n")
     compiled = pkg / ("hot" + importlib.machinery.EXTENSION_SUFFIXES[0])
     compiled.write_bytes(b"")  # found, never loaded: module_build only looks
     now = time.time()
-    os.utime(compiled, (now - 10, now - 10))
+    os.utime(source, (now - source_age_s, now - source_age_s))
+    os.utime(compiled, (now - compiled_age_s, now - compiled_age_s))
+
+
+def test_a_compiled_module_older_than_its_source_in_a_source_tree_is_reported_stale(tmp_path, monkeypatch):
+    _fake_compiled_module(tmp_path, "edited", source_age_s=0, compiled_age_s=10)
+    _fake_compiled_module(tmp_path, "rebuilt", source_age_s=20, compiled_age_s=10)
     monkeypatch.syspath_prepend(str(tmp_path))
-    assert build_info.module_build("fakepkg.hot").stale
-    os.utime(source, (now - 20, now - 20))
-    fresh = build_info.module_build("fakepkg.hot")
-    assert fresh.compiled and not fresh.stale
+    edited = build_info.module_build("edited.hot")
+    assert edited.compiled and edited.stale
+    rebuilt = build_info.module_build("rebuilt.hot")
+    assert rebuilt.compiled and not rebuilt.stale
+
+
+def test_an_installed_package_is_never_stale_whatever_its_file_times(tmp_path, monkeypatch):
+    # pip does not keep a wheel's file times, so an installed source may look newer than its build.
+    site = tmp_path / "lib" / "site-packages"
+    _fake_compiled_module(site, "wheelpkg", source_age_s=0, compiled_age_s=10)
+    monkeypatch.syspath_prepend(str(site))
+    got = build_info.module_build("wheelpkg.hot")
+    assert got.compiled and not got.stale
 
 
 def test_build_info_command_exits_zero_on_a_consistent_install():
