@@ -104,6 +104,50 @@ def test_a_bus_that_cannot_open_is_a_clear_error():
         Bus("239.255.76.67:7667", "channel")
 
 
+class RefusingLCM:
+    """The LCM library refusing ``refusals`` subscriptions (its receive socket could not be set
+    up), then the real connection: a refusal cannot be provoked on demand on a working bus."""
+
+    def __init__(self, real, refusals: int):
+        self.real = real
+        self.refusals = refusals
+
+    def subscribe(self, name, callback):
+        if self.refusals > 0:
+            self.refusals -= 1
+            return None
+        return self.real.subscribe(name, callback)
+
+    def __getattr__(self, name):
+        return getattr(self.real, name)
+
+
+def test_a_momentary_refusal_to_subscribe_is_retried(url):
+    a, b = Bus(url, "a"), Bus(url, "b")
+    b.lc = RefusingLCM(b.lc, refusals=2)
+    got = Collector()
+    b.subscribe(channel(NAV, 1), nav_fix_t, got)
+    b.start()
+    m = nav_fix_t()
+    m.auv = 1
+    a.publish(channel(NAV, 1), m)
+    items = got.wait(1)
+    a.close()
+    b.close()
+    assert b.lc.refusals == 0 and [msg.auv for _, msg in items] == [1]
+
+
+def test_a_lasting_refusal_to_subscribe_is_a_clear_error(url):
+    bus = Bus(url, "agent 2")
+    bus.lc = RefusingLCM(bus.lc, refusals=100)
+    with pytest.raises(BusError) as err:
+        bus.subscribe(channel(NAV, 2), nav_fix_t, lambda ch, msg: None)
+    bus.close()
+    text = str(err.value)
+    assert text.startswith(f"agent 2: cannot subscribe to DELPHIS_NAV_2 on the LCM bus '{url}'")
+    assert "receive socket" in text and "ensure-multicast.sh" in text
+
+
 def test_vehicle_port_commands_drive_the_vehicle_simulator(url, setup):
     """Agent side: BusVehiclePort. Vehicle side: the vehicle-sim's handler, in a real-time node."""
     start = setup.vehicle(1).start

@@ -35,6 +35,7 @@ RUN = "DELPHIS_RUN"                  # event_t, the launcher repeats the run hea
 TRUTH = "DELPHIS_TRUTH"              # truth_t, vehicle simulators' ground truth
 FINISH = "DELPHIS_FINISH"            # finish_t, agents' goal-finished claims for scoring
 SELFTEST = "DELPHIS_SELFTEST_{pid}"  # raw bytes, a process checking that it hears itself
+SUBSCRIBE_ATTEMPTS = 5  # LCM refusing a subscription this many times in a row is an error
 
 CHANNELS = {
     "DELPHIS_NAV_<id>": "nav_fix_t",
@@ -98,7 +99,7 @@ class Bus:
     def _selftest(self, timeout_s: float) -> None:
         heard = []
         name = SELFTEST.format(pid=os.getpid())
-        sub = self.lc.subscribe(name, lambda ch, data: heard.append(data))
+        sub = self._lcm_subscribe(name, lambda ch, data: heard.append(data))
         deadline = time.monotonic() + timeout_s
         try:
             while not heard and time.monotonic() < deadline:
@@ -143,9 +144,21 @@ class Bus:
                 return
             handler(ch, msg)
 
-        sub = self.lc.subscribe(name, receive)
+        sub = self._lcm_subscribe(name, receive)
         self._subs.append(sub)
         return sub
+
+    def _lcm_subscribe(self, name: str, callback: Callable[[str, bytes], None]):
+        # LCM sets up its receive socket (bind, multicast join) on the first subscription and
+        # returns None when that fails, which under load can be momentary: try a few times.
+        for attempt in range(SUBSCRIBE_ATTEMPTS):
+            sub = self.lc.subscribe(name, callback)
+            if sub is not None:
+                return sub
+            time.sleep(0.1 * (attempt + 1))
+        raise BusError(f"{self.who}: cannot subscribe to {name} on the LCM bus '{self.url}': LCM could not set "
+                       f"up its receive socket ({SUBSCRIBE_ATTEMPTS} attempts; LCM's own message, if any, is "
+                       f"above); {MULTICAST_HINT}")
 
     def handle(self, timeout_s: float) -> int:
         """Dispatch messages for up to ``timeout_s`` seconds on the calling thread (0 if a signal interrupted)."""
