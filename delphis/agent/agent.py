@@ -60,7 +60,6 @@ class Agent:
         self.goal: str | None = None
         self.committed: tuple[str, ...] = ()
         self.x = self.y = self.z = 0.0
-        self.heading = 0.0
         self.battery = 1.0
         self.has_fix = False
         self.started_at: float | None = None
@@ -141,7 +140,7 @@ class Agent:
     # -- handlers ----------------------------------------------------------------
 
     def on_nav(self, fix: NavFix) -> None:
-        t, x, y, z, heading, _speed, battery = fix
+        t, x, y, z, _heading, _speed, battery = fix
         last = self._last_fix
         if last is not None:
             self.odometer += math.hypot(x - last[1], y - last[2])
@@ -149,7 +148,6 @@ class Agent:
         self.x = x
         self.y = y
         self.z = z
-        self.heading = heading
         self.battery = battery
         self.has_fix = True
         target = self._target

@@ -21,7 +21,6 @@ class PeerRecord:
     speed_mps: float = 0.0
     last_report: StatusReport | None = None
     last_heard: float = float("-inf")
-    reports_heard: int = 0
     # The AUV monitor's estimate while the peer is silent.
     predicting: bool = False
     pred_t: float = 0.0
@@ -41,24 +40,18 @@ class FleetDatabase:
     me: int
     peers: dict[int, PeerRecord] = field(default_factory=dict)
 
-    def record(self, auv: int) -> PeerRecord:
-        rec = self.peers.get(auv)
-        if rec is None:
-            rec = self.peers[auv] = PeerRecord(auv)
-        return rec
-
     def update(self, report: StatusReport, now: float) -> bool:
         """Store a report; returns True when the peer is heard for the first time."""
         rec = self.peers.get(report.auv)
-        new = rec is None or rec.reports_heard == 0
-        rec = self.record(report.auv)
+        new = rec is None
+        if rec is None:
+            rec = self.peers[report.auv] = PeerRecord(report.auv)
         rec.vehicle_type = report.vehicle_type
         rec.payloads = frozenset(report.payloads)
         if report.speed_mps > 0:
             rec.speed_mps = report.speed_mps
         rec.last_report = report
         rec.last_heard = now
-        rec.reports_heard += 1
         rec.predicting = False
         rec.pred_goal = None
         rec.pred_leg = None

@@ -64,7 +64,8 @@ class MissionMonitor:
         if goal is None or peer_goal is None:
             return
         plan = agent.plan
-        shared = [lock for lock in plan.execution_locks(goal) if lock in set(plan.execution_locks(peer_goal))]
+        theirs_locks = set(plan.execution_locks(peer_goal))
+        shared = [lock for lock in plan.execution_locks(goal) if lock in theirs_locks]
         if goal != peer_goal and not shared:
             return
         mine = conflict_rank(agent.in_lock(), agent.x, agent.y, plan.location(goal), agent.auv)

@@ -63,7 +63,7 @@ class AuvMonitor:
                 lock_of_goal: tuple[str, ...] = ()
                 if report.in_lock and rec.pred_goal is not None and rec.pred_goal in agent.plan:
                     lock_of_goal = agent.plan.completion_locks(rec.pred_goal)
-                rec.pred_committed = tuple(lock_of_goal)
+                rec.pred_committed = lock_of_goal
             elif rec.pred_version == agent.board.version and now < rec.pred_until:
                 # Nothing has changed since the last step and the peer is still under way.
                 if agent.log.enabled and rec.pred_leg is not None:

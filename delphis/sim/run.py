@@ -26,15 +26,13 @@ from functools import partial
 from typing import Any
 
 from delphis.agent.events import NULL_LOG, EventLog
-from delphis.agent.ports import NavFix
-from delphis.comms.channels import make_channel
 from delphis.experiments.systems import ControllerContext, get_system
 from delphis.plan.model import Plan
 from delphis.sim.kernel import EventKernel
 from delphis.sim.mission import Mission, build_mission
 from delphis.sim.scenario import Scenario, ScenarioError
 from delphis.sim.truth import GroundTruth
-from delphis.sim.vehicle import SimVehicle, VehicleParams
+from delphis.sim.vehicle import SimVehicle
 from delphis.sim.world import DetectionSensor, World
 
 PHYSICS_DT_S = 1.0
@@ -56,7 +54,7 @@ class _Acoustic:
 
 @dataclass
 class _Craft:
-    spec: Any  # a scenario VehicleSpec, or whatever a system's fleet() made of it
+    spec: Any  # the scenario VehicleSpec that the system's fleet() chose
     vehicle: SimVehicle
     controller: Any = None  # the system's controller: an Agent, a stoplight script, ...
     started: bool = False
@@ -74,8 +72,7 @@ class Simulation:
         self.pos_interval_s = pos_interval_s
         self.rng = random.Random(scenario.seed)
         self.kernel = EventKernel()
-        self.channel = make_channel(scenario.channel.model, scenario.channel.success,
-                                    scenario.channel.max_blackout_s, self.rng)
+        self.channel = scenario.channel.build(self.rng)
         self.world = World(list(self.mission.targets))
         self.sensor = DetectionSensor(self.world, self.mission.detection_radius_m,
                                       scenario.sensor.position_noise_m, self.rng)
@@ -89,10 +86,8 @@ class Simulation:
         # Every controller mutates its own plan (targets are inserted); unpickling is a fast deep copy.
         blob = pickle.dumps(self.mission.plan, protocol=pickle.HIGHEST_PROTOCOL)
         for spec in fleet:
-            params = VehicleParams(speed_mps=spec.speed_mps, max_turn_rate_dps=spec.turn_rate_dps,
-                                   max_accel_mps2=spec.accel_mps2, endurance_s=spec.endurance_s)
             x, y, z = spec.start
-            vehicle = SimVehicle(x, y, z, params=params)
+            vehicle = SimVehicle(x, y, z, params=spec.params())
             craft = _Craft(spec, vehicle)
             ctx = ControllerContext(spec=spec, fleet=fleet, plan=pickle.loads(blob),
                                     clock=self.kernel, vehicle=vehicle, acoustic=_Acoustic(self, spec.id),
@@ -155,8 +150,7 @@ class Simulation:
         craft.started = True
         self._update_moving()
         v = craft.vehicle
-        craft.controller.on_nav(NavFix(self.kernel.now(), v.x, v.y, v.z, v.heading_deg, v.speed_mps,
-                                       v.battery_fraction))
+        craft.controller.on_nav(v.nav_fix(self.kernel.now()))
         craft.controller.start()
 
     def _physics(self) -> None:
@@ -169,8 +163,6 @@ class Simulation:
         detected = self.truth.detected
         dt = PHYSICS_DT_S
         for craft, v, ctl, auv in self._moving:
-            if craft.stopped_at is not None:
-                continue  # stopped earlier in this step
             x0, y0, x1, y1 = v.step(dt)
             if v.exhausted:
                 self._stop(craft, "battery_exhausted")
@@ -229,7 +221,7 @@ class Simulation:
         now = min(self.kernel.now(), limit)
         for craft in self.crafts.values():
             if craft.stopped_at is None:
-                craft.stopped_at = now if craft.started else now
+                craft.stopped_at = now
                 craft.stop_reason = "time_limit"
                 if self.log.enabled:
                     self.log.emit(now, craft.spec.id, "time_limit")

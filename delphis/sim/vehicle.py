@@ -105,7 +105,7 @@ class SimVehicle:
         return math.hypot(self.goal_x - self.x, self.goal_y - self.y) <= self.tolerance_m
 
     def nav_fix(self, t: float) -> NavFix:
-        battery = 1.0 - self.elapsed_s / self._endurance
+        battery = 1.0 - self.elapsed_s / self._endurance  # battery_fraction, inline: 3 % of a pure-Python run
         # tuple.__new__ skips the named tuple's keyword-argument constructor (once per vehicle-step).
         return _new_tuple(NavFix, (t, self.x, self.y, self.z, self._h * _DEG, self.speed_mps,
                                    battery if battery > 0.0 else 0.0))
