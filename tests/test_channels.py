@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from delphis.comms.channels import (BernoulliChannel, BlackoutChannel, Channel, PerfectChannel,
+from delphis.comms.channels import (BernoulliChannel, BlackoutChannel, BlackoutLog, Channel, PerfectChannel,
                                     acoustic_delay_s, make_channel)
 from delphis.comms.errors import ChannelError, CommsError
 from delphis.errors import DelphisError
@@ -169,3 +169,16 @@ def test_acoustic_delay():
         acoustic_delay_s(-1.0)
     with pytest.raises(ValueError):
         acoustic_delay_s(10.0, sound_speed=0.0)
+
+
+def test_the_blackout_log_announces_each_blackout_once_after_it_begins_with_its_real_end():
+    ch = BlackoutChannel(0.5, 40.0, random.Random(1))
+    truth = ch.blackouts_until(3000.0)
+    log = BlackoutLog(ch, 40.0)
+    announced = []
+    for now in range(0, 2000):  # asked once a second, as the simulator and the emulator do
+        for start, end in log.begun(float(now)):
+            assert start <= now < start + 1.0  # at the first asking after it began
+            announced.append((start, end))
+    assert announced == [span for span in truth if span[0] < 2000.0]
+    assert any(end > start + 1.0 for start, end in announced)  # ends that were not clipped at "now"

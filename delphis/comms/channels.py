@@ -181,6 +181,29 @@ class BernoulliChannel(Channel):
         return {"model": self.model, "success": self.success}
 
 
+class BlackoutLog:
+    """Announces each fleet-wide blackout once it has begun, with its real end.
+
+    No blackout lasts longer than ``horizon_s`` (the channel's maximum blackout), so
+    looking that far ahead gives the true end of one in progress rather than one
+    clipped at the time asked about. Used by the simulator and the channel emulator.
+    """
+
+    def __init__(self, channel: Channel, horizon_s: float):
+        self.channel = channel
+        self.horizon_s = horizon_s
+        self._announced = 0
+
+    def begun(self, now: float) -> list[tuple[float, float]]:
+        """The blackouts that have begun by ``now`` and were not announced before."""
+        spans = self.channel.blackouts_until(now + self.horizon_s)
+        out = []
+        while self._announced < len(spans) and spans[self._announced][0] <= now:
+            out.append(spans[self._announced])
+            self._announced += 1
+        return out
+
+
 def check_channel(model: str, success: float = 1.0, max_blackout_s: float = 60.0) -> None:
     """Raise :class:`ChannelError` unless ``make_channel`` would accept these parameters.
 

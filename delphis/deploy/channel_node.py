@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 import random
 
-from delphis.comms.channels import make_channel
+from delphis.comms.channels import BlackoutLog
 from delphis.deploy.bus import ACOMMS_RX, ACOMMS_TX, NAV, TRUTH, Bus, channel, utime
 from delphis.deploy.fleet import FleetSetup
 from delphis.deploy.lcmtypes import acoustic_frame_t, nav_fix_t, truth_t
@@ -38,7 +38,7 @@ class ChannelProcess:
         self.node = node
         self.latency_s = float(latency_s)
         spec = setup.scenario.channel
-        self.model = make_channel(spec.model, spec.success, spec.max_blackout_s, random.Random(setup.scenario.seed))
+        self.model = spec.build(random.Random(setup.scenario.seed))
         self.fleet_ids = sorted(s.id for s in setup.fleet)
         self.positions: dict[int, tuple[float, float]] = {}
         self.has_truth: set[int] = set()
@@ -46,7 +46,7 @@ class ChannelProcess:
         self.sent = 0
         self.delivered = 0
         self.dropped = 0
-        self._blackouts_logged = 0
+        self._blackouts = BlackoutLog(self.model, spec.max_blackout_s)
         bus = node.bus
         bus.subscribe(ACOMMS_TX, acoustic_frame_t, self._on_tx, self._bad_message)
         bus.subscribe(TRUTH, truth_t, self._on_truth, self._bad_message)
@@ -121,10 +121,8 @@ class ChannelProcess:
         self.node.bus.publish(channel(ACOMMS_RX, rid), out)
 
     def _log_blackouts(self) -> None:
-        spans = self.model.blackouts_until(max(0.0, self.node.kernel.now()))
-        for start, end in spans[self._blackouts_logged:]:
+        for start, end in self._blackouts.begun(max(0.0, self.node.kernel.now())):
             self.node.log.emit(start, None, "blackout", until=end)
-        self._blackouts_logged = len(spans)
 
     def shutdown(self) -> None:
         self._emit("exit", reason="signal", frames_sent=self.sent, frames_delivered=self.delivered,

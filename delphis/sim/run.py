@@ -26,6 +26,7 @@ from functools import partial
 from typing import Any
 
 from delphis.agent.events import NULL_LOG, EventLog
+from delphis.comms.channels import BlackoutLog
 from delphis.experiments.systems import ControllerContext, get_system
 from delphis.plan.model import Plan
 from delphis.sim.kernel import EventKernel
@@ -98,7 +99,7 @@ class Simulation:
         self.truth = GroundTruth.for_mission(self.mission)
         self.frames_sent = 0
         self.frames_delivered = 0
-        self._blackouts_logged = 0
+        self._blackouts = BlackoutLog(self.channel, scenario.channel.max_blackout_s)
         self._next_pos = 0.0
         self._running = len(self.crafts)
         self._moving: list[tuple] = []
@@ -183,16 +184,8 @@ class Simulation:
         self.kernel.call_later(PHYSICS_DT_S, self._physics, priority=PRIO_PHYSICS)
 
     def _log_blackouts(self, now: float) -> None:
-        """Log each fleet-wide blackout once it has begun, with its real end.
-
-        No blackout lasts longer than ``max_blackout_s``, so looking that far ahead gives
-        the true end of one in progress rather than one clipped at ``now``.
-        """
-        spans = self.channel.blackouts_until(now + self.scenario.channel.max_blackout_s)
-        while self._blackouts_logged < len(spans) and spans[self._blackouts_logged][0] <= now:
-            start, end = spans[self._blackouts_logged]
+        for start, end in self._blackouts.begun(now):
             self.log.emit(start, None, "blackout", until=end)
-            self._blackouts_logged += 1
 
     def _stop(self, craft: _Craft, reason: str) -> None:
         self._running -= 1
