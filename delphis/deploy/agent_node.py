@@ -147,12 +147,8 @@ class AgentProcess:
         self.controller.on_detection(det)
 
     def _known_target_near(self, x: float, y: float) -> bool:
-        board = getattr(self.controller, "board", None)
-        targets = getattr(board, "targets", None)
-        if not targets:
-            return False
-        radius = getattr(getattr(self.controller, "config", None), "merge_radius_m", 3.0)
-        return any(math.hypot(t.x - x, t.y - y) <= radius for t in targets.values())
+        board = getattr(self.controller, "board", None)  # every built-in controller has one
+        return board is not None and board.find_target(x, y, self.setup.scenario.sensor.merge_radius) is not None
 
     def frame(self, m) -> None:
         if self.reason is not None or not self.started:

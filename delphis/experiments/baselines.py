@@ -294,7 +294,7 @@ class StoplightSystem:
 
     def controller(self, ctx: ControllerContext):
         scripts = write_scripts(ctx.plan, ctx.fleet)
-        cfg = agent_config(ctx.spec, ctx.fleet, prediction=False, monitor=False)
+        cfg = agent_config(ctx, prediction=False, monitor=False)
         return StoplightController(cfg, ctx.plan, ctx.clock, ctx.vehicle, ctx.acoustic, ctx.log,
                                    scripts[ctx.spec.id], journal=ctx.journal, on_finish=ctx.on_finish)
 

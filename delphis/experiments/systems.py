@@ -63,10 +63,12 @@ def beacon_slot(spec, fleet) -> float:
     return ids.index(spec.id) * spec.broadcast_interval_s / len(ids)
 
 
-def agent_config(spec, fleet=None, **overrides) -> AgentConfig:
+def agent_config(ctx: ControllerContext, **overrides) -> AgentConfig:
+    """The agent configuration of ``ctx``'s vehicle, with the run's settings (beacon slot, merge radius)."""
+    spec = ctx.spec
     cfg = AgentConfig(auv=spec.id, name=spec.name, vehicle_type=spec.type, speed_mps=spec.speed_mps,
                       payloads=tuple(spec.payloads), broadcast_interval_s=spec.broadcast_interval_s,
-                      beacon_offset_s=beacon_slot(spec, fleet))
+                      beacon_offset_s=beacon_slot(spec, ctx.fleet), merge_radius_m=ctx.merge_radius_m)
     return replace(cfg, **overrides) if overrides else cfg
 
 
@@ -86,7 +88,7 @@ class DelphisSystem:
         return list(vehicles)
 
     def controller(self, ctx: ControllerContext):
-        cfg = variant(agent_config(ctx.spec, ctx.fleet, merge_radius_m=ctx.merge_radius_m), self.name)
+        cfg = variant(agent_config(ctx), self.name)
         return AgentController(cfg, ctx.plan, ctx.clock, ctx.vehicle, ctx.acoustic, ctx.log,
                                journal=ctx.journal, on_finish=ctx.on_finish)
 
