@@ -64,6 +64,19 @@ def test_posting_twice_is_idempotent_and_keeps_the_best_fact():
     assert board.done["A"] == reported  # and a prediction never overwrites it
 
 
+def test_a_confirmed_prediction_is_a_board_change():
+    # Caches keyed on the version (the beacon's history) must see completed() gain the goal.
+    board = Board(simple_plan())
+    board.post_done("A", Status(Provenance.PREDICTED, 5.0, 2))
+    assert board.completed() == []
+    version = board.version
+    board.post_done("A", Status(Provenance.REPORTED, 7.0, 2))
+    assert board.completed() == ["A"] and board.version > version
+    version = board.version
+    board.post_done("A", Status(Provenance.OBSERVED, 8.0))  # better, but completed() is the same
+    assert board.version == version
+
+
 def test_status_order_handles_own_vehicle_without_id():
     own = Status(Provenance.OBSERVED, 1.0, None)
     peer = Status(Provenance.OBSERVED, 1.0, 3)

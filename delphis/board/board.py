@@ -249,6 +249,8 @@ class Board:
                 self.done[name] = status  # better provenance, same state
                 self._untrack(name, old)
                 self._track(name, status)
+                if old.provenance is Provenance.PREDICTED:
+                    self._changed()  # a prediction confirmed: completed() now lists the goal
             return False
         self.done[name] = status
         self._track(name, status)
