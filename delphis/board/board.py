@@ -123,6 +123,9 @@ class Board:
         self._constrained = False
         self._predicted: dict[int | None, set[str]] = {}  # predicted done facts, by vehicle
         self.retractions = 0  # how many times facts were rolled back
+        # Caches of the ready set, keyed on _ready_version: it moves only when the set does (not,
+        # as the version does, on every change of who is doing what).
+        self._ready_version = 0
         self._available: tuple[int, list[str]] | None = None
         self._top_priority: tuple[int, int | None] | None = None
         self._build()
@@ -180,11 +183,12 @@ class Board:
 
     def _set_open(self, name: str, value: bool) -> None:
         self._open[name] = value
-        if self.plan[name].is_leaf:
+        if self.plan[name].is_leaf and (name in self.ready_leaves) != value:
             if value:
                 self.ready_leaves.add(name)
             else:
                 self.ready_leaves.discard(name)
+            self._ready_version += 1
 
     # -- incremental propagation ---------------------------------------------
 
@@ -406,20 +410,20 @@ class Board:
     def available(self, facts: WorldFacts | None = None) -> list[str]:
         """Ready leaf goals whose constraints (and their ancestors') hold, in plan order."""
         cached = self._available
-        if cached is None or cached[0] != self.version:
-            cached = self._available = (self.version, sorted(self.ready_leaves, key=self.plan.goal_id))
+        if cached is None or cached[0] != self._ready_version:
+            cached = self._available = (self._ready_version, sorted(self.ready_leaves, key=self.plan.goal_id))
         names = cached[1]
         if facts is None or not self._constrained:
             return list(names)
         return [n for n in names if self.constraints_hold(n, facts)]
 
     def top_ready_priority(self) -> int | None:
-        """The highest priority among ready leaves (None when none is ready), cached per version."""
+        """The highest priority among ready leaves (None when none is ready), cached."""
         cached = self._top_priority
-        if cached is None or cached[0] != self.version:
+        if cached is None or cached[0] != self._ready_version:
             priority = self.plan.priority_of
             top = max((priority(n) for n in self.ready_leaves), default=None)
-            cached = self._top_priority = (self.version, top)
+            cached = self._top_priority = (self._ready_version, top)
         return cached[1]
 
     def constraints_hold(self, name: str, facts: WorldFacts) -> bool:
