@@ -68,21 +68,21 @@ def stray_extensions() -> list[str]:
     return out
 
 
-def mismatched() -> list[str]:
+def mismatched(got: list[ModuleBuild] | None = None) -> list[str]:
     """Compiled modules that do not match the sources: stale ones, and strays no longer built."""
     if pure_python_requested():
         return []  # the sources are what runs
-    return [b.name for b in builds() if b.stale] + stray_extensions()
+    return [b.name for b in (got or builds()) if b.stale] + stray_extensions()
 
 
-def summary() -> str:
+def summary(got: list[ModuleBuild] | None = None) -> str:
     """One line, e.g. 'compiled (mypyc): 11 of 11 speed-up modules' or 'pure Python (...)'."""
-    got = builds()
+    got = got or builds()
     n = sum(b.compiled for b in got)
     if n == 0:
         why = "DELPHIS_PURE_PYTHON is set" if pure_python_requested() else "no compiled speed-ups installed"
         return f"pure Python ({why})"
-    stale = mismatched()
+    stale = mismatched(got)
     text = f"compiled (mypyc): {n} of {len(got)} speed-up modules"
     return text + (f"; STALE: {', '.join(stale)}" if stale else "")
 
@@ -92,11 +92,10 @@ def main() -> int:
     for b in got:
         state = "stale compiled" if b.stale else ("compiled" if b.compiled else "pure Python")
         print(f"{b.name:24s} {state:15s} {b.origin}")
-    stray = stray_extensions()
-    for path in stray:
+    for path in stray_extensions():
         print(f"{'(not listed)':24s} {'stray compiled':15s} {path}")
-    print(summary())
-    if mismatched():
+    print(summary(got))
+    if mismatched(got):
         print("compiled modules do not match the sources: run ./scripts/setup-venv.sh to rebuild",
               file=sys.stderr)
         return 1

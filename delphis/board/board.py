@@ -40,10 +40,6 @@ class Provenance(enum.IntEnum):
     REPORTED = 1  # a peer's status report said so
     PREDICTED = 2  # the AUV monitor inferred it
 
-    @property
-    def label(self) -> str:
-        return self.name.lower()
-
 
 @dataclass(frozen=True, eq=False)
 class Status:
@@ -382,9 +378,6 @@ class Board:
             del self.current[auv]
         else:
             self.current[auv] = name
-
-    def is_current(self, name: str) -> bool:
-        return any(self.plan.is_within(g, name) for g in self.current.values())
 
     # -- queries ---------------------------------------------------------------
 

@@ -92,7 +92,6 @@ class Bus:
         self._thread: threading.Thread | None = None
         self._stopping = threading.Event()
         self._subs = []
-        self.decode_errors = 0
         if selftest_s and self.url.startswith("udpm://"):
             self._selftest(selftest_s)
 
@@ -138,7 +137,6 @@ class Bus:
             try:
                 msg = msg_type.decode(data)
             except Exception as exc:  # generated decoders raise ValueError or struct.error
-                self.decode_errors += 1
                 if on_error is not None:
                     on_error(ch, f"not a {msg_type.__name__} ({type(exc).__name__}: {exc})")
                 return

@@ -45,7 +45,6 @@ class ChannelProcess:
         self.dead: set[int] = set()
         self.sent = 0
         self.delivered = 0
-        self.dropped = 0
         self._blackouts = BlackoutLog(self.model, spec.max_blackout_s)
         bus = node.bus
         bus.subscribe(ACOMMS_TX, acoustic_frame_t, self._on_tx, self._bad_message)
@@ -94,9 +93,7 @@ class ChannelProcess:
         now = self.node.kernel.now()
         sender = m.sender
         if sender not in self.positions:
-            # A vehicle we have no position for yet: it is not in the water as far as the channel knows.
-            self.dropped += 1
-            return
+            return  # no position for it yet: not in the water as far as the channel knows
         self.sent += 1
         sx, sy = self.positions[sender]
         for rid in self.fleet_ids:

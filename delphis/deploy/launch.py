@@ -29,7 +29,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from delphis.deploy.agent_node import DEFAULT_LINGER, EXIT_BATTERY, EXIT_OK, EXIT_TIME_LIMIT
@@ -80,7 +80,6 @@ class Child:
     proc: subprocess.Popen | None = None
     restarts: int = 0
     exited: int | None = None
-    history: list[int] = field(default_factory=list)
 
     @property
     def running(self) -> bool:
@@ -174,9 +173,6 @@ class Launcher:
             child.proc = subprocess.Popen(child.argv, stdin=subprocess.DEVNULL, stdout=log, stderr=log,
                                           start_new_session=True, preexec_fn=self._preexec)
         child.exited = None
-
-    def pids(self) -> dict[str, int]:
-        return {c.name: c.proc.pid for c in self.children if c.running}
 
     # -- events -----------------------------------------------------------------
 
@@ -272,7 +268,6 @@ class Launcher:
             if rc is None:
                 continue
             c.exited = rc
-            c.history.append(rc)
             if self.phase != "running":
                 continue
             self._child_exited(c, rc)

@@ -68,7 +68,6 @@ class Node:
         self.kernel: RealtimeKernel | None = None
         self.clock = NodeClock(self)
         self.exit_code = 0
-        self.events_run = 0
         self.callbacks = 0
         self._done = False
         self._on_signal: Callable[[int], None] | None = None
@@ -146,7 +145,7 @@ class Node:
         try:
             self.post(setup)
             self.bus.start()
-            self.events_run = self.kernel.run(stop=lambda: self._done)
+            self.kernel.run(stop=lambda: self._done)
         finally:
             for s, h in old.items():
                 signal.signal(s, h)

@@ -164,7 +164,6 @@ class BusAcousticPort:
         self.on_error = on_error
         self.after_send = after_send
         self.sent = 0
-        self.bytes_sent = 0
         self.max_frame = 0
 
     def broadcast(self, report: StatusReport) -> None:
@@ -186,7 +185,6 @@ class BusAcousticPort:
             m.size = len(data)
             self.bus.publish(ACOMMS_TX, m)
             self.sent += 1
-            self.bytes_sent += len(data)
             self.max_frame = max(self.max_frame, len(data))
         if self.after_send is not None:
             self.after_send()

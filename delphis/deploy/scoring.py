@@ -36,7 +36,6 @@ class VehicleRecord:
     state: str = "starting"
     times: list[float] = field(default_factory=list)
     xy: list[tuple[float, float]] = field(default_factory=list)
-    alive: bool = False
 
 
 class Scorer:
@@ -53,7 +52,6 @@ class Scorer:
         self.frames_sent = 0
         self.frames_delivered = 0
         self.process_events = 0
-        self.claims = 0
 
     # -- feeding --------------------------------------------------------------
 
@@ -64,7 +62,6 @@ class Scorer:
         if m.kind == truth_t.DETECTED:
             self.truth.detected(m.x, m.y)
             return
-        v.alive = True
         v.distance_m = max(v.distance_m, m.distance_m)
         if m.kind == truth_t.POSITION:
             i = bisect.bisect_right(v.times, m.t)
@@ -80,9 +77,9 @@ class Scorer:
     def on_finish(self, m, now: float) -> None:
         if m.auv not in self.vehicles:
             return
-        self.claims += 1
-        if self._sample(m.auv, m.fix_t, exact=True) is not None:
-            self._score(m, self._sample(m.auv, m.fix_t, exact=True))
+        sample = self._sample(m.auv, m.fix_t, exact=True)
+        if sample is not None:
+            self._score(m, sample)
         else:
             self.pending.append((now, m))
 

@@ -196,7 +196,6 @@ class StoplightController(AgentController):
         self.pc = 0  # index of the script step being executed
         self.acknowledged: set[str] = set()  # goals the investigator's reports list as completed
         self.waiting: Step | None = None
-        self.stoplights_passed = 0
 
     def start(self) -> None:
         self._emit("script", role=self.script.role, legs=list(self.script.legs))
@@ -277,7 +276,6 @@ class StoplightController(AgentController):
 
     def _pass(self, step: Step) -> None:
         if self.waiting is step or step.kind in (STOPLIGHT, FINAL):
-            self.stoplights_passed += step.kind in (STOPLIGHT, FINAL)
             self._emit("stoplight", goal=step.leg.name if step.leg else None, state="pass", step=step.kind,
                        peer=step.peer)
         self.waiting = None

@@ -192,10 +192,6 @@ class EventStore:
             if fut in self._waiters:
                 self._waiters.remove(fut)
 
-    async def wait_header(self) -> None:
-        while self.header is None and not self.done:
-            await self.wait_beyond(self.count, timeout=1.0)
-
     def _wake(self) -> None:
         waiters, self._waiters = self._waiters, []
         for fut in waiters:
