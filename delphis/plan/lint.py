@@ -391,6 +391,25 @@ class _Analysis:
 
     # -- the checks ----------------------------------------------------------------
 
+    def _report_failing(self, goal: Goal, expr, kind: str, verdict: str, reported_cycles: set,
+                        skip_this: bool) -> None:
+        """Report each atom of ``goal``'s ``kind`` expression that can never hold, at its reference."""
+        name = goal.name
+        for atom in self.failing(expr, goal):
+            if isinstance(atom, Completed) and atom.ref != THIS and atom.ref not in self.known:
+                continue  # an unknown name, reported where it is written
+            if skip_this and isinstance(atom, Completed) and atom.ref == THIS:
+                continue
+            text, cycle = self.explain_atom(goal, atom, kind)
+            if cycle is not None and len(cycle) > 1:
+                if cycle in reported_cycles:
+                    continue
+                reported_cycles.add(cycle)
+            ref = atom.item.ref if isinstance(atom, Not) and isinstance(atom.item, Completed) else \
+                getattr(atom, "ref", None)
+            pos = self.ref_pos(name, kind, ref) if ref else self.goal_pos(name)
+            self.report(pos, name, f"{verdict}: {text}")
+
     def run(self) -> list[Problem]:
         plan = self.plan
         self.fixed_point()
@@ -402,32 +421,12 @@ class _Analysis:
                 continue
             parent = plan.parent(name)
             if name not in self.R and (parent is None or parent.name in self.R) and goal.dependency is not None:
-                for atom in self.failing(goal.dependency, goal):
-                    if isinstance(atom, Completed) and atom.ref != THIS and atom.ref not in self.known:
-                        continue
-                    text, cycle = self.explain_atom(goal, atom, "dependency")
-                    if cycle is not None and len(cycle) > 1:
-                        if cycle in reported_cycles:
-                            continue
-                        reported_cycles.add(cycle)
-                    ref = atom.item.ref if isinstance(atom, Not) and isinstance(atom.item, Completed) else \
-                        getattr(atom, "ref", None)
-                    pos = self.ref_pos(name, "dependency", ref) if ref else self.goal_pos(name)
-                    self.report(pos, name, f"can never become ready: {text}")
+                self._report_failing(goal, goal.dependency, "dependency", "can never become ready",
+                                     reported_cycles, skip_this=False)
             if goal.condition is not None and name not in self.C and (name in self.R or not goal.is_leaf):
-                for atom in self.failing(goal.condition, goal):
-                    if isinstance(atom, Completed) and atom.ref not in self.known and atom.ref != THIS:
-                        continue
-                    if isinstance(atom, Completed) and atom.ref == THIS and goal.is_leaf:
-                        continue
-                    text, cycle = self.explain_atom(goal, atom, "condition")
-                    if cycle is not None and len(cycle) > 1:
-                        if cycle in reported_cycles:
-                            continue
-                        reported_cycles.add(cycle)
-                    ref = getattr(atom, "ref", None)
-                    pos = self.ref_pos(name, "condition", ref) if ref else self.goal_pos(name)
-                    self.report(pos, name, f"can never complete: {text}")
+                # A leaf's own done fact is what its condition waits for, not a problem.
+                self._report_failing(goal, goal.condition, "condition", "can never complete",
+                                     reported_cycles, skip_this=goal.is_leaf)
             if goal.is_leaf and goal.operation is None and name not in broken:
                 if goal.condition is None or THIS in set(expr_refs(goal.condition)):
                     self.report(self.goal_pos(name), name,

@@ -641,9 +641,9 @@ class Reader:
             constraints=(),
             priority=None if a.get("priority") is None else self.integer(el, "priority"),
             payloads=payloads,
-            execution_lock=False if "executionLock" not in a else _flag(self, el, "executionLock"),
-            completion_lock=False if "completionLock" not in a else _flag(self, el, "completionLock"),
-            invalidated=False if "invalidated" not in a else _flag(self, el, "invalidated"),
+            execution_lock=False if "executionLock" not in a else bool(self.boolean(el, "executionLock")),
+            completion_lock=False if "completionLock" not in a else bool(self.boolean(el, "completionLock")),
+            invalidated=False if "invalidated" not in a else bool(self.boolean(el, "invalidated")),
             target_template=target_template,
             description=a.get("description"),
             line=el.sourceline,
@@ -808,11 +808,7 @@ class Reader:
     def operation(self, el):
         if not _NO_NAMES.issuperset(el.keys()):
             self.attrs(el, _NO_NAMES)
-        kids = [child for child in el if child.tag in OPERATIONS]
-        if len(kids) != len(el):
-            for child in el:
-                if child.tag not in OPERATIONS:
-                    self.unknown(child, el, OPERATIONS)
+        kids = self.children(el, OPERATIONS)
         if len(kids) != 1:
             self.fail(el, f"<operation> must contain exactly one of "
                           f"{', '.join('<' + o + '>' for o in OPERATIONS)}, not {len(kids)}")
@@ -978,13 +974,6 @@ def _construct(cls, **values):
 
 
 _FIELD_NAMES: dict[type, frozenset | None] = {}
-
-
-def _flag(reader: "Reader", el, attr: str) -> bool:
-    value = el.get(attr)
-    if value is None:
-        return False
-    return _BOOLEANS[value] if value in _BOOLEANS else bool(reader.boolean(el, attr))
 
 
 def _conjunction(items: list):
