@@ -97,11 +97,9 @@ BUILTIN: dict[str, Callable[[], object]] = {name: (lambda n=name: DelphisSystem(
 
 
 def _baselines() -> dict[str, Callable[[], object]]:
-    try:
-        from delphis.experiments import baselines
-    except ImportError:  # pragma: no cover - baselines ship with the package
-        return {}
-    return dict(getattr(baselines, "SYSTEMS", {}))
+    from delphis.experiments import baselines  # here, not at the top: baselines imports this module
+
+    return dict(baselines.SYSTEMS)
 
 
 @lru_cache(maxsize=1)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Iterable
 
-from delphis.viewer.source import ViewerError, follow_file
+from delphis.viewer.source import follow_file
 
 __all__ = ["lcm_events", "follow_file"]
 
@@ -23,12 +23,6 @@ def lcm_events(url: str | None = None) -> Iterable[dict]:
     (docs/events.md), starting with the run header if the publisher still has
     it. The viewer drains it in a worker thread.
     """
-    try:
-        from delphis.deploy import events as deploy_events  # lazily: LCM is optional for the viewer
-    except ImportError as exc:
-        raise ViewerError(f"live viewing needs the LCM event bridge (delphis.deploy.events), "
-                          f"which is not available here: {exc}") from None
-    subscribe = getattr(deploy_events, "subscribe", None)
-    if subscribe is None:
-        raise ViewerError("delphis.deploy.events has no subscribe(url) function for the viewer")
-    return subscribe(url)
+    from delphis.deploy import events as deploy_events  # lazily: replay viewing never touches LCM
+
+    return deploy_events.subscribe(url)
